@@ -1,0 +1,64 @@
+"""Validation of any Mitsuba BSDF: energy, reciprocity, sampling, finiteness.
+
+Each check is a function ``check(bsdf, ...) -> CheckResult`` registered in
+:data:`CHECKS`; :func:`validate` runs several on one BSDF and splits the
+material's significance (default 0.01 for all its statistical tests together)
+over them by Šidák's correction, so that a correct BSDF fails with probability
+at most 0.01 per material.  Reciprocity and finiteness are not statistical:
+their thresholds follow from float32 precision.
+
+The checks need a vectorised variant (``llvm_ad_rgb`` by default).
+"""
+
+from . import energy as _energy
+from . import finite as _finite
+from . import reciprocity as _reciprocity
+from . import sampling as _sampling
+from .record import CheckResult, sidak
+
+CHECKS = {
+    "energy": _energy.energy,
+    "reciprocity": _reciprocity.reciprocity,
+    "sampling": _sampling.sampling,
+    "finite": _finite.finite,
+}
+
+#: Number of statistical tests each check runs at its default settings.
+STATISTICAL_TESTS = {"energy": _energy.tests_in(), "sampling": _sampling.tests_in()}
+
+
+def validate(bsdf, checks=tuple(CHECKS), seed=0, significance=0.01, options=None):
+    """Run ``checks`` on ``bsdf``; returns ``{name: CheckResult}``.
+
+    Parameters
+    ----------
+    bsdf : mitsuba.BSDF
+    checks : sequence of str
+        Names from :data:`CHECKS`.
+    seed : int
+    significance : float
+        Probability that a correct BSDF fails any statistical test, in (0, 1).
+    options : dict, optional
+        ``{check name: {keyword: value}}`` passed on to the checks.
+    """
+    from ..errors import ParameterError
+    unknown = [c for c in checks if c not in CHECKS]
+    if unknown:
+        raise ParameterError("checks", unknown, f"names from {', '.join(CHECKS)}")
+    if not 0 < significance < 1:
+        raise ParameterError("significance", significance, "a probability in (0, 1)")
+    options = options or {}
+    total = sum(STATISTICAL_TESTS.get(c, 0) for c in checks)
+    out = {}
+    for name in checks:
+        kwargs = dict(options.get(name, {}))
+        if name in STATISTICAL_TESTS:
+            share = STATISTICAL_TESTS[name] / max(total, 1)
+            kwargs.setdefault("significance", 1 - (1 - significance) ** share)
+        if name != "finite":
+            kwargs.setdefault("seed", seed)
+        out[name] = CHECKS[name](bsdf, **kwargs)
+    return out
+
+
+__all__ = ["CHECKS", "CheckResult", "validate", "sidak"]

@@ -1,0 +1,76 @@
+"""Lambertian reflection, ``type="lambert"``.
+
+f(wi, wo) = R / pi for wi and wo above the surface, 0 otherwise (one-sided,
+like Mitsuba's ``diffuse``).  Sampling draws wo from the cosine-weighted
+hemisphere with the same warp as ``diffuse``
+(:func:`mitsuba.warp.square_to_cosine_hemisphere`), so that at the same seed the
+two render the same image to float precision.
+
+Parameters
+----------
+reflectance : float, rgb or texture, default 0.5
+    The albedo R, >= 0 in every channel (values above 1 create energy; allowed,
+    as in ``diffuse``, for studies).
+
+References
+----------
+J. H. Lambert, *Photometria*, 1760.  Mitsuba 3, ``src/bsdfs/diffuse.cpp``.
+"""
+
+import drjit as dr
+import mitsuba as mi
+
+from ._common import check_reflectance
+
+VARIANT = mi.variant()
+
+
+class Lambert(mi.BSDF):
+    """Lambertian BSDF with a textured ``reflectance``; see the module docstring."""
+
+    def __init__(self, props):
+        mi.BSDF.__init__(self, props)
+        self.m_reflectance = props.get_texture("reflectance", 0.5)
+        check_reflectance("lambert", "reflectance", self.m_reflectance)
+        self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
+        self.m_components = [self.m_flags]
+
+    def _eval_pdf(self, ctx, si, wo, active):
+        """(f cos(theta_o), pdf) with the hemisphere masking every method shares."""
+        cos_i, cos_o = mi.Frame3f.cos_theta(si.wi), mi.Frame3f.cos_theta(wo)
+        active = active & (cos_i > 0) & (cos_o > 0)
+        if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection, 0):
+            active = active & False
+        value = self.m_reflectance.eval(si, active) * dr.inv_pi * cos_o
+        pdf = mi.warp.square_to_cosine_hemisphere_pdf(wo)
+        return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
+
+    def sample(self, ctx, si, sample1, sample2, active=True):
+        bs = dr.zeros(mi.BSDFSample3f)
+        bs.wo = mi.warp.square_to_cosine_hemisphere(sample2)
+        value, bs.pdf = self._eval_pdf(ctx, si, bs.wo, active)
+        bs.eta = 1.0
+        bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
+        bs.sampled_component = mi.UInt32(0)
+        return bs, dr.select(bs.pdf > 0, value / dr.select(bs.pdf > 0, bs.pdf, 1.0), 0.0)
+
+    def eval(self, ctx, si, wo, active=True):
+        return self._eval_pdf(ctx, si, wo, active)[0]
+
+    def pdf(self, ctx, si, wo, active=True):
+        return self._eval_pdf(ctx, si, wo, active)[1]
+
+    def eval_pdf(self, ctx, si, wo, active=True):
+        return self._eval_pdf(ctx, si, wo, active)
+
+    def eval_diffuse_reflectance(self, si, active=True):
+        return self.m_reflectance.eval(si, active)
+
+    def traverse(self, callback):
+        callback.put("reflectance", self.m_reflectance, mi.ParamFlags.Differentiable)
+
+    def parameters_changed(self, keys):
+        pass
+
+    def to_string(self):
+        return f"Lambert[\n  reflectance = {self.m_reflectance}\n]"
