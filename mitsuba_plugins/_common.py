@@ -14,6 +14,16 @@ class PluginParameterError(ValueError):
                          f"{name} must be {allowed}")
 
 
+class _Given:
+    """Stands for a value Mitsuba refused before Python could see it."""
+
+    def __init__(self, text):
+        self.text = text
+
+    def __repr__(self):
+        return self.text
+
+
 def texture_range(texture, samples=32):
     """Per-channel (min, max) of a texture, as two lists of floats.
 
@@ -39,6 +49,22 @@ def texture_range(texture, samples=32):
     return lo, hi
 
 
+def get_reflectance(props, plugin, name, default):
+    """``props.get_texture(name, default)``, checked by :func:`check_reflectance`.
+
+    Returns (texture, (per-channel min, per-channel max)).  Mitsuba's own refusal
+    (e.g. an rgb value outside [0, 1]) is re-raised naming the parameter.
+    """
+    try:
+        texture = props.get_texture(name, default)
+    except RuntimeError as exc:
+        reason = str(exc).strip().splitlines()[-1]
+        raise PluginParameterError(plugin, name, _Given(f"<refused by Mitsuba: {reason}>"),
+                                   "a float >= 0, an rgb with channels in [0, 1], or a "
+                                   "texture") from None
+    return texture, check_reflectance(plugin, name, texture)
+
+
 def check_reflectance(plugin, name, texture):
     """Raise :class:`PluginParameterError` if ``texture`` has a negative or NaN channel."""
     lo, hi = texture_range(texture)
@@ -46,6 +72,14 @@ def check_reflectance(plugin, name, texture):
         raise PluginParameterError(plugin, name, lo, "a reflectance >= 0 in every channel "
                                    "(a float, an rgb triple or a texture with values >= 0)")
     return lo, hi
+
+
+def choice(props, plugin, name, allowed, default):
+    """A string parameter that must be one of ``allowed``."""
+    value = props.get(name, default)
+    if value not in allowed:
+        raise PluginParameterError(plugin, name, value, "one of " + ", ".join(allowed))
+    return value
 
 
 def check_exponent(plugin, value):

@@ -11,6 +11,9 @@ Parameters
 reflectance : float, rgb or texture, default 0.5
     The albedo R, >= 0 in every channel (values above 1 create energy; allowed,
     as in ``diffuse``, for studies).
+sampling : {'cosine', 'uniform'}, default 'cosine'
+    ``uniform`` samples the hemisphere uniformly (pdf 1/(2 pi)), for convergence
+    studies; it renders the same image in expectation with more noise.
 
 References
 ----------
@@ -20,7 +23,9 @@ J. H. Lambert, *Photometria*, 1760.  Mitsuba 3, ``src/bsdfs/diffuse.cpp``.
 import drjit as dr
 import mitsuba as mi
 
-from ._common import check_reflectance
+from ._common import choice, get_reflectance
+
+SAMPLINGS = ("cosine", "uniform")
 
 VARIANT = mi.variant()
 
@@ -30,8 +35,8 @@ class Lambert(mi.BSDF):
 
     def __init__(self, props):
         mi.BSDF.__init__(self, props)
-        self.m_reflectance = props.get_texture("reflectance", 0.5)
-        check_reflectance("lambert", "reflectance", self.m_reflectance)
+        self.m_reflectance, _ = get_reflectance(props, "lambert", "reflectance", 0.5)
+        self.m_sampling = choice(props, "lambert", "sampling", SAMPLINGS, "cosine")
         self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
         self.m_components = [self.m_flags]
 
@@ -42,12 +47,16 @@ class Lambert(mi.BSDF):
         if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection, 0):
             active = active & False
         value = self.m_reflectance.eval(si, active) * dr.inv_pi * cos_o
-        pdf = mi.warp.square_to_cosine_hemisphere_pdf(wo)
+        if self.m_sampling == "cosine":
+            pdf = mi.warp.square_to_cosine_hemisphere_pdf(wo)
+        else:
+            pdf = mi.Float(dr.inv_two_pi)
         return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
 
     def sample(self, ctx, si, sample1, sample2, active=True):
         bs = dr.zeros(mi.BSDFSample3f)
-        bs.wo = mi.warp.square_to_cosine_hemisphere(sample2)
+        bs.wo = (mi.warp.square_to_cosine_hemisphere(sample2) if self.m_sampling == "cosine"
+                 else mi.warp.square_to_uniform_hemisphere(sample2))
         value, bs.pdf = self._eval_pdf(ctx, si, bs.wo, active)
         bs.eta = 1.0
         bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
@@ -73,4 +82,5 @@ class Lambert(mi.BSDF):
         pass
 
     def to_string(self):
-        return f"Lambert[\n  reflectance = {self.m_reflectance}\n]"
+        return (f"Lambert[\n  sampling = {self.m_sampling},\n"
+                f"  reflectance = {self.m_reflectance}\n]")

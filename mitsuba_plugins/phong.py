@@ -53,8 +53,8 @@ W. Jakob, Mitsuba 0.6 ``src/bsdfs/phong.cpp``.
 import drjit as dr
 import mitsuba as mi
 
-from ._common import (PluginParameterError, channel_mean, check_exponent,
-                      check_reflectance, cos_power, opaque_float)
+from ._common import (channel_mean, check_exponent, choice, cos_power, get_reflectance,
+                      opaque_float)
 
 VARIANT = mi.variant()
 
@@ -62,25 +62,16 @@ FORMS = ("normalized", "brdf", "lighting")
 SAMPLINGS = ("mixture", "cosine", "uniform")
 
 
-def _choice(props, name, allowed, default):
-    value = props.get(name, default) if props.has_property(name) else default
-    if value not in allowed:
-        raise PluginParameterError("phong", name, value, "one of " + ", ".join(allowed))
-    return value
-
-
 class Phong(mi.BSDF):
     """Phong BSDF (normalized, brdf or lighting form); see the module docstring."""
 
     def __init__(self, props):
         mi.BSDF.__init__(self, props)
-        self.m_kd = props.get_texture("diffuse_reflectance", 0.5)
-        self.m_ks = props.get_texture("specular_reflectance", 0.2)
-        kd_range = check_reflectance("phong", "diffuse_reflectance", self.m_kd)
-        ks_range = check_reflectance("phong", "specular_reflectance", self.m_ks)
-        self.m_form = _choice(props, "form", FORMS, "normalized")
-        self.m_sampling = _choice(props, "sampling", SAMPLINGS, "mixture")
-        n = props.get("exponent", 30.0) if props.has_property("exponent") else 30.0
+        self.m_kd, kd_range = get_reflectance(props, "phong", "diffuse_reflectance", 0.5)
+        self.m_ks, ks_range = get_reflectance(props, "phong", "specular_reflectance", 0.2)
+        self.m_form = choice(props, "phong", "form", FORMS, "normalized")
+        self.m_sampling = choice(props, "phong", "sampling", SAMPLINGS, "mixture")
+        n = props.get("exponent", 30.0)
         self.m_exponent = opaque_float(check_exponent("phong", n))
         if self.m_form == "normalized":
             sums = [a + b for a, b in zip(kd_range[1], ks_range[1])]
@@ -188,9 +179,15 @@ class Phong(mi.BSDF):
         callback.put("exponent", self.m_exponent, mi.ParamFlags.Differentiable)
 
     def parameters_changed(self, keys):
-        if "exponent" in keys and not dr.grad_enabled(self.m_exponent):
-            check_exponent("phong", dr.ravel(self.m_exponent)[0]
-                           if dr.is_array_v(self.m_exponent) else self.m_exponent)
+        if "exponent" in keys or not keys:
+            if dr.is_jit_v(mi.Float):
+                if not dr.grad_enabled(self.m_exponent):
+                    check_exponent("phong", self.m_exponent[0])
+                # A value set through mi.traverse arrives as a literal; keep it a
+                # variable so that the kernels need not be compiled again.
+                dr.make_opaque(self.m_exponent)
+            else:
+                check_exponent("phong", self.m_exponent)
 
     def to_string(self):
         return (f"Phong[\n  form = {self.m_form},\n  sampling = {self.m_sampling},\n"

@@ -73,6 +73,28 @@ class LobeDomain:
         px, py = np.meshgrid(xs, ys)
         return np.stack([px.ravel(), py.ravel()], -1), (x1 - x0) * (y1 - y0) / (n_phi * n_s)
 
+    def quadrature_points(self, n_s, sub=8):
+        """Midpoint-rule points and parameter areas on an n_s x 2 n_s grid.
+
+        Cells that the horizon (z = 0) cuts are split into sub x sub cells: the
+        integrand of a one-sided BSDF has a kink or a jump there, which would
+        otherwise dominate the error (and make it erratic in n_s).
+        """
+        p, area = self.grid(n_s)
+        (x0, y0), (x1, y1) = self.bounds
+        hx, hy = (x1 - x0) / (2 * n_s), (y1 - y0) / n_s
+        corners = [self.forward(p + np.array([dx * hx / 2, dy * hy / 2]))[:, 2]
+                   for dx in (-1, 1) for dy in (-1, 1)]
+        corners = np.stack(corners + [self.forward(p)[:, 2]])
+        cut = (corners.max(axis=0) > 0) & (corners.min(axis=0) <= 0)
+        offsets = (np.arange(sub) + 0.5) / sub - 0.5
+        ox, oy = np.meshgrid(offsets * hx, offsets * hy)
+        fine = (p[cut][:, None, :] + np.stack([ox.ravel(), oy.ravel()], -1)[None]).reshape(-1, 2)
+        points = np.concatenate([p[~cut], fine])
+        weights = np.concatenate([np.full((~cut).sum(), area),
+                                  np.full(len(fine), area / sub ** 2)])
+        return points, weights
+
     def __repr__(self):
         c = ", ".join(f"{v:.4f}" for v in self.center)
         return f"LobeDomain(center=({c}), k={self.k:.3f})"

@@ -2,9 +2,11 @@
 
 * **quadrature** of ``eval`` over the sphere on a midpoint grid of a
   :class:`~brdfkit.validate.domain.LobeDomain` fitted to the lobe (so exponent
-  10^4 Phong and alpha = 0.01 GGX are resolved), at two resolutions; their
-  difference is the stated quadrature error (midpoint error is O(h^2), so the
-  finer one is about 4x closer to the truth than that difference says).
+  10^4 Phong and alpha = 0.01 GGX are resolved), with the cells the horizon
+  cuts subdivided, at two resolutions h and 2h.  The midpoint error is then
+  O(h^2), so the estimate is their Richardson extrapolation, and the stated
+  quadrature error is their whole difference (about 3x the fine grid's error
+  and far more than the extrapolation's).
 * **Monte Carlo** mean of ``sample`` weights, with its standard error.
 
 The check fails where rho exceeds 1 beyond the stated error in any channel, or
@@ -73,11 +75,11 @@ def quadrature(bsdf, angles, domains, n_s, mode=MODE):
     """Per angle, the integral of eval over the sphere on an n_s x 2 n_s grid, (A, C)."""
     out = []
     for theta, dom in zip(angles, domains):
-        p, area = dom.grid(n_s)
+        p, area = dom.quadrature_points(n_s)
         wo = dom.forward(p)
         wi = np.repeat(query.incident([theta]), len(wo), axis=0)
         f = query.evaluate(bsdf, wi, wo, mode)
-        out.append((f * dom.jacobian(p)).sum(axis=1) * area)
+        out.append((f * (dom.jacobian(p) * area)).sum(axis=1))
     return np.array(out)
 
 
@@ -119,7 +121,9 @@ def energy(bsdf, angles=DEFAULT_ANGLES, samples=1 << 16, resolution=256, seed=0,
         doms = fitted_domains(bsdf, angles, s, samples, mode)
         fine = quadrature(bsdf, angles, doms, resolution, mode)
         coarse = quadrature(bsdf, angles, doms, resolution // 2, mode)
-        quad, qerr = fine, np.abs(fine - coarse) + 1e-6 * np.abs(fine) + 1e-7
+        # Midpoint error is O(h^2) once the horizon cells are refined: Richardson.
+        quad = fine + (fine - coarse) / 3
+        qerr = np.abs(fine - coarse) + 1e-6 * np.abs(fine) + 1e-7
     # Float noise floor: float32 values (relative 6e-8 each) and the cells the
     # horizon cuts give relative errors of a few 1e-6; allow 2e-5.
     floor = 2e-5 * np.abs(mc) + 1e-6

@@ -1,0 +1,136 @@
+"""The ``brdfkit`` command: a thin layer over the library.
+
+Every subcommand parses its arguments, calls library functions that raise, and
+prints.  Only :func:`main` maps errors to exit codes:
+
+* 0: success (and, for ``check``, every check passed);
+* 1: a check failed;
+* 2: bad usage or input (the message names the parameter and what is allowed),
+  or an environment problem (no libLLVM, no GPU for a ``cuda_*`` variant);
+* 130: interrupted (Ctrl-C).
+"""
+
+import argparse
+import json
+import sys
+
+from .errors import BrdfkitError
+from .variant import DEFAULT_VARIANT, SUPPORTED_VARIANTS
+
+
+class UsageError(BrdfkitError):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _positive_int(name, lo=1, hi=None):
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}")
+        if value < lo or (hi is not None and value > hi):
+            rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+            raise argparse.ArgumentTypeError(f"{name} must be {rng}, got {value}")
+        return value
+    return parse
+
+
+def _add_variant(p, default=DEFAULT_VARIANT):
+    p.add_argument("--variant", default=default, choices=SUPPORTED_VARIANTS, metavar="V",
+                   help=f"Mitsuba variant, one of {', '.join(SUPPORTED_VARIANTS)} "
+                        f"(default {default})")
+
+
+def cmd_doctor(args):
+    from .doctor import diagnose, format_report
+    facts = diagnose()
+    print(json.dumps(facts, indent=2) if args.json else format_report(facts))
+    return 0
+
+
+def cmd_materials(args):
+    from .materials import catalog
+    for name, (spec, text) in catalog().items():
+        print(f"{name:<18}{text}")
+        if args.verbose:
+            print(f"{'':<18}{json.dumps(spec)}")
+    return 0
+
+
+def cmd_check(args):
+    from . import set_variant
+    from .check import check_material, format_table, import_plugin_file
+    from .io import atomic_write_json
+    from .materials import resolve
+    mats = [resolve(m) for m in args.materials]
+    set_variant(args.variant)
+    if args.import_file:
+        import_plugin_file(args.import_file)
+    for m in mats:
+        m.load()
+    records = []
+    width = max(len(m.name) for m in mats)
+    for m in mats:
+        records.append(check_material(m, seed=args.seed, significance=args.significance))
+        print(format_table(records[-1:], width, header=len(records) == 1), flush=True)
+    if args.json:
+        atomic_write_json(args.json, {"variant": args.variant, "seed": args.seed,
+                                      "significance": args.significance, "results": records})
+    return 0 if all(r["passed"] for r in records) else 1
+
+
+def _probability(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--significance must be a number, got {text!r}")
+    if not 0 < value < 1:
+        raise argparse.ArgumentTypeError(f"--significance must be in (0, 1), got {value}")
+    return value
+
+
+def build_parser():
+    parser = _Parser(prog="brdfkit", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("doctor", help="versions, libLLVM, working variants, CUDA, CPU")
+    p.add_argument("--json", action="store_true", help="print the facts as JSON")
+    p.set_defaults(func=cmd_doctor)
+
+    p = sub.add_parser("materials", help="list the material catalog")
+    p.add_argument("-v", "--verbose", action="store_true", help="also print each dict")
+    p.set_defaults(func=cmd_materials)
+
+    p = sub.add_parser("check", help="validate BSDFs: energy, reciprocity, sampling, finite")
+    _add_variant(p)
+    p.add_argument("--seed", type=_positive_int("--seed", 0), default=0)
+    p.add_argument("--significance", type=_probability, default=0.01,
+                   help="probability that a correct BSDF fails, per material (default 0.01)")
+    p.add_argument("--import", dest="import_file", metavar="FILE.py",
+                   help="Python file to run after the variant is set (to register a BSDF)")
+    p.add_argument("--json", metavar="PATH", help="write the results as JSON")
+    p.add_argument("materials", nargs="+", metavar="MATERIAL",
+                   help="catalog name, inline JSON dict, or XML file with one <bsdf>")
+    p.set_defaults(func=cmd_check)
+    return parser
+
+
+def main(argv=None):
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("brdfkit: interrupted", file=sys.stderr)
+        return 130
+    except BrdfkitError as exc:
+        print(f"brdfkit: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

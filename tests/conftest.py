@@ -1,0 +1,26 @@
+"""Shared fixtures.  Every test runs in ``llvm_ad_rgb`` unless it sets another variant."""
+
+import numpy as np
+import pytest
+
+import brdfkit
+
+
+@pytest.fixture(autouse=True)
+def llvm_rgb():
+    """Set the default variant before each test (tests may switch it)."""
+    brdfkit.set_variant("llvm_ad_rgb")
+    yield
+
+
+@pytest.fixture
+def load():
+    """Load a BSDF from a dict in the current variant."""
+    import mitsuba as mi
+    return lambda spec: mi.load_dict(spec)
+
+
+def local_dirs(theta_deg, phi_deg=0.0):
+    """Directions for polar/azimuth angles in degrees, (N, 3)."""
+    t, p = np.broadcast_arrays(np.radians(theta_deg), np.radians(phi_deg))
+    return np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1)
