@@ -12,6 +12,7 @@ prints.  Only :func:`main` maps errors to exit codes:
 
 import argparse
 import json
+import os
 import sys
 
 from .errors import BrdfkitError
@@ -84,6 +85,36 @@ def cmd_check(args):
     return 0 if all(r["passed"] for r in records) else 1
 
 
+def cmd_scenes(args):
+    from .scenes import SCENE_DIR, available, defaults
+    for name, text in available().items():
+        print(f"{name:<13}{text}")
+        if args.verbose:
+            params = ", ".join(f"{k}={v}" for k, v in defaults(name).items())
+            print(f"{'':<13}parameters: {params}")
+    print(f"\n(scene files in {SCENE_DIR}; pass your own with --scene FILE.xml)")
+    return 0
+
+
+def cmd_render(args):
+    from . import set_variant
+    from .comparison import format_summary, run_comparison
+    from .materials import resolve
+    from .scenes import path_of
+    path_of(args.scene)
+    mats = [resolve(m) for m in args.materials]
+    ref = resolve(args.reference) if args.reference else None
+    set_variant(args.variant)
+    out = args.out or os.path.join("reports", "render", os.path.splitext(
+        os.path.basename(args.scene))[0])
+    summary = run_comparison(args.scene, mats, out, spp=args.spp, res=args.res,
+                             seed=args.seed, reference_material=ref,
+                             reference_spp=args.reference_spp)
+    print(format_summary(summary))
+    print(f"\nwrote {out}/ (panel.png, comparison.json, one folder per material)")
+    return 0
+
+
 def _probability(text):
     try:
         value = float(text)
@@ -117,6 +148,25 @@ def build_parser():
     p.add_argument("materials", nargs="+", metavar="MATERIAL",
                    help="catalog name, inline JSON dict, or XML file with one <bsdf>")
     p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("scenes", help="list the comparison scenes")
+    p.add_argument("-v", "--verbose", action="store_true", help="also list parameters")
+    p.set_defaults(func=cmd_scenes)
+
+    p = sub.add_parser("render", help="render materials side by side, with metrics "
+                                      "against a reference")
+    p.add_argument("--scene", required=True, help="scene name (brdfkit scenes) or XML file")
+    p.add_argument("--spp", type=_positive_int("--spp", 1, 1 << 20), default=64)
+    p.add_argument("--res", type=_positive_int("--res", 4, 4096), default=128)
+    _add_variant(p)
+    p.add_argument("--seed", type=_positive_int("--seed", 0), default=0)
+    p.add_argument("--out", help="output folder (default reports/render/<scene>)")
+    p.add_argument("--reference", metavar="MATERIAL",
+                   help="render a converged reference of MATERIAL and compare against it")
+    p.add_argument("--reference-spp", type=_positive_int("--reference-spp", 1, 1 << 20),
+                   help="spp of the reference (default max(1024, 16 x spp))")
+    p.add_argument("materials", nargs="+", metavar="MATERIAL")
+    p.set_defaults(func=cmd_render)
     return parser
 
 

@@ -41,3 +41,28 @@ def _jsonable(x):
     except ImportError:
         pass
     return str(x)
+
+
+class atomic_path:
+    """Context manager: yields a temporary path next to ``path``; on success the file
+    written there is renamed onto ``path``, on failure it is removed.
+
+    For writers that take a file name (``mi.Bitmap.write``, ``fig.savefig``).
+    """
+
+    def __init__(self, path):
+        self.path = os.fspath(path)
+        root, ext = os.path.splitext(os.path.basename(self.path))
+        folder = os.path.dirname(os.path.abspath(self.path))
+        os.makedirs(folder, exist_ok=True)
+        self.tmp = os.path.join(folder, f".tmp-{os.getpid()}-{root}{ext}")
+
+    def __enter__(self):
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            os.replace(self.tmp, self.path)
+        elif os.path.exists(self.tmp):
+            os.unlink(self.tmp)
+        return False

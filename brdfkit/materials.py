@@ -13,7 +13,8 @@ Catalog decisions, each measured with ``brdfkit check`` on Mitsuba 3.9.1:
 * Beckmann presets use ``sample_visible=false``: Mitsuba 3.9.1's Beckmann
   visible-normal sampler is approximate, and at incidence >= 77 degrees its
   samples disagree with its ``pdf()`` by many standard errors (brdfkit's energy
-  check flags it); GGX's visible-normal sampler is exact and is kept.
+  check flags it); GGX's visible-normal sampler is exact and is kept;
+* ``roughplastic`` uses GGX for the same reason.
 """
 
 import json

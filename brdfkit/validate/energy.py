@@ -50,6 +50,8 @@ def monte_carlo(bsdf, angles, samples, seed, mode=MODE):
     s = query.sample(bsdf, wi, gen.random(n_a * samples), gen.random((n_a * samples, 2)),
                      mode)
     w = s["weight"].reshape(len(s["weight"]), n_a, samples)
+    s["non_finite"] = int((~np.isfinite(w)).sum())
+    w = np.where(np.isfinite(w), w, 0.0)
     mean = w.mean(axis=2)
     stderr = w.std(axis=2, ddof=1) / np.sqrt(samples)
     return mean.T, stderr.T, s
@@ -71,15 +73,22 @@ def fitted_domains(bsdf, angles, s, samples, mode=MODE):
     return [domain.fit(c, f[a, 0], f[a, 1:]) for a, c in enumerate(centers)]
 
 
-def quadrature(bsdf, angles, domains, n_s, mode=MODE):
-    """Per angle, the integral of eval over the sphere on an n_s x 2 n_s grid, (A, C)."""
+def quadrature(bsdf, angles, domains, n_s, mode=MODE, counts=None):
+    """Per angle, the integral of eval over the sphere on an n_s x 2 n_s grid, (A, C).
+
+    Non-finite values count as 0 (and are counted in ``counts["non_finite"]``):
+    they are the finite check's business, and would otherwise hide the energy.
+    """
     out = []
     for theta, dom in zip(angles, domains):
         p, area = dom.quadrature_points(n_s)
         wo = dom.forward(p)
         wi = np.repeat(query.incident([theta]), len(wo), axis=0)
         f = query.evaluate(bsdf, wi, wo, mode)
-        out.append((f * (dom.jacobian(p) * area)).sum(axis=1))
+        bad = ~np.isfinite(f)
+        if counts is not None:
+            counts["non_finite"] = counts.get("non_finite", 0) + int(bad.sum())
+        out.append((np.where(bad, 0.0, f) * (dom.jacobian(p) * area)).sum(axis=1))
     return np.array(out)
 
 
@@ -115,12 +124,13 @@ def energy(bsdf, angles=DEFAULT_ANGLES, samples=1 << 16, resolution=256, seed=0,
     alpha = sidak(significance, tests_in(angles))
     z_two, z_one = two_sided_z(alpha), one_sided_z(alpha)
     delta = _has_delta(bsdf)
+    counts = {}
     if delta:
         quad, qerr = np.full_like(mc, np.nan), np.zeros_like(mc)
     else:
         doms = fitted_domains(bsdf, angles, s, samples, mode)
-        fine = quadrature(bsdf, angles, doms, resolution, mode)
-        coarse = quadrature(bsdf, angles, doms, resolution // 2, mode)
+        fine = quadrature(bsdf, angles, doms, resolution, mode, counts)
+        coarse = quadrature(bsdf, angles, doms, resolution // 2, mode, counts)
         # Midpoint error is O(h^2) once the horizon cells are refined: Richardson.
         quad = fine + (fine - coarse) / 3
         qerr = np.abs(fine - coarse) + 1e-6 * np.abs(fine) + 1e-7
@@ -152,6 +162,9 @@ def energy(bsdf, angles=DEFAULT_ANGLES, samples=1 << 16, resolution=256, seed=0,
     if disagree.any():
         reasons.append("eval and sample disagree at " + ", ".join(
             f"{r['theta_deg']:.0f}" for r in rows if r["estimates_disagree"]) + " deg")
+    non_finite = s["non_finite"] + counts.get("non_finite", 0)
+    if non_finite:
+        reasons.append(f"{non_finite} non-finite values ignored (see the finite check)")
     summary = (f"max albedo {worst['quadrature'] if not delta else worst['monte_carlo']:.4f}"
                f" at {worst['theta_deg']:.0f} deg") + ("; " + "; ".join(reasons) if reasons else "")
     return CheckResult(
@@ -165,5 +178,6 @@ def energy(bsdf, angles=DEFAULT_ANGLES, samples=1 << 16, resolution=256, seed=0,
                  "channels": {"quadrature": quad.tolist(), "monte_carlo": mc.tolist(),
                               "stderr": se.tolist(), "quadrature_error": qerr.tolist()},
                  "samples_per_angle": samples, "mode": mode, "resolution": resolution,
+                 "non_finite_values": non_finite,
                  "delta_components": delta,
                  "domains": [] if delta else [repr(d) for d in doms]})

@@ -80,7 +80,7 @@ def reciprocity(bsdf, pairs=1_000_000, seed=0, batch=250_000):
     """
     query.require_jit()
     gen = query.rng(seed)
-    max_rel, sum_sq, count, violations = 0.0, 0.0, 0, 0
+    max_rel, sum_sq, count, violations, non_finite = 0.0, 0.0, 0, 0, 0
     worst = None
     worst_excess = -np.inf
     for start in range(0, pairs, batch):
@@ -92,6 +92,7 @@ def reciprocity(bsdf, pairs=1_000_000, seed=0, batch=250_000):
         scale = np.maximum(np.abs(a), np.abs(b))
         diff = np.abs(a - b)
         finite = np.isfinite(diff) & np.isfinite(scale)
+        non_finite += int((~finite.all(axis=0)).sum())
         rel = np.where(finite & (scale > 0), diff / np.where(scale > 0, scale, 1), 0.0)
         allowed = SAFETY * sensitivity + RELATIVE_FLOOR * scale + 1e-30
         excess = np.where(finite, diff / allowed, 0.0).max(axis=0)
@@ -112,6 +113,8 @@ def reciprocity(bsdf, pairs=1_000_000, seed=0, batch=250_000):
     rms = (sum_sq / max(count, 1)) ** 0.5
     passed = violations == 0
     summary = f"max rel. asymmetry {max_rel:.2e}, {violations} of {count} pairs beyond float32"
+    if non_finite:
+        summary += f"; {non_finite} non-finite pairs skipped (see the finite check)"
     return CheckResult(
         "reciprocity", passed, summary,
         threshold={"perturbation_rad": PERTURBATION, "safety": SAFETY,
@@ -120,4 +123,4 @@ def reciprocity(bsdf, pairs=1_000_000, seed=0, batch=250_000):
                           "rotations of both directions by 64 float32 ulp) + relative_floor * f; the floor is about "
                           "100 float32 roundings"},
         figures={"max_rel_error": max_rel, "rms_rel_error": rms, "violations": violations,
-                 "pairs": count, "worst_pair": worst})
+                 "pairs": count, "non_finite_pairs": non_finite, "worst_pair": worst})

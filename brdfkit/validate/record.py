@@ -27,6 +27,9 @@ class CheckResult:
     threshold: dict = field(default_factory=dict)
     figures: dict = field(default_factory=dict)
 
+    def __repr__(self):
+        return f"CheckResult({self.name!r}, passed={self.passed}, summary={self.summary!r})"
+
     def to_dict(self):
         return {"passed": bool(self.passed), "summary": self.summary,
                 "threshold": self.threshold, **self.figures}

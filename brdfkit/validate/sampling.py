@@ -10,6 +10,13 @@
   Mitsuba's own ``BSDFAdapter`` uses the weight only as a mask, so a wrong
   weight passes its chi-square test; this catches it.
 
+The histogram counts valid samples (non-zero weight).  Some samplers (Mitsuba's
+``roughplastic``) draw directions below the horizon, return them with zero
+weight and report their density in ``pdf()``; others (``roughconductor``, the
+brdfkit plugins) report 0 there.  Both are consistent, so for a BSDF without
+transmission the chi-square test compares valid samples against ``pdf()`` on
+the upper hemisphere only.
+
 A sample "mismatches" when the two values differ by more than ``REL_TOL`` of
 the larger (float32 arithmetic done in another order, with cancellation near
 grazing, stays far below that); the check fails when more than
@@ -87,10 +94,14 @@ def chi_square(bsdf, theta, lobe, samples, res, ires, seed, alpha=0.01):
         wo = dr.select(dead, mi.Vector3f(0, 0, 1), bs.wo)
         return wo, dr.select(dead, 0.0, 1.0)
 
+    reflection_only = not bsdf.m_flags & int(mi.BSDFFlags.Transmission)
+
     def pdf_func(wo):
         n = dr.width(wo)
         si = query.interaction(mi.Vector3f(*[dr.full(mi.Float, float(c), n) for c in wi]))
         pdf = np.array(bsdf.pdf(ctx, si, wo), dtype=np.float64)
+        if reflection_only:     # see the module docstring: valid samples only
+            pdf = np.where(np.array(wo.z) > 0, pdf, 0.0)
         jac = lobe.jacobian(lobe.backward(np.array(wo, dtype=np.float64).T))
         return mi.Float((pdf * jac).astype(np.float32))
 

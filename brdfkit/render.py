@@ -1,0 +1,191 @@
+"""Rendering materials in the comparison scenes, timed, with images written to disk.
+
+:func:`render` renders in passes of equal sample count (one compiled kernel,
+reused), so that long renders show progress and Ctrl-C stops between passes.
+Its ``seconds`` exclude kernel compilation: Dr.Jit's kernel history gives the
+code-generation and LLVM/CUDA compile time of every kernel that missed the
+cache, reported on its own as ``compile_seconds``; ``seconds`` is the wall time
+minus that (it keeps tracing and execution, which every render pays).
+"""
+
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import scenes
+from .errors import ParameterError
+from .io import atomic_path, atomic_write_json
+
+#: Samples (pixels x spp) per pass; a pass of this size takes about 0.1-1 s on 2 cores.
+PASS_SAMPLES = 1 << 21
+MAX_SPP = 1 << 20
+RES_RANGE = (4, 4096)
+
+
+@dataclass
+class RenderResult:
+    """A rendered image (linear sRGB, float32, (H, W, 3)) and how it was made."""
+
+    image: np.ndarray
+    scene: str
+    material: str
+    spp: int
+    res: int
+    seed: int
+    variant: str
+    seconds: float
+    compile_seconds: float
+    extra: dict = field(default_factory=dict)
+
+    def record(self):
+        return {"scene": self.scene, "material": self.material, "spp": self.spp,
+                "res": self.res, "seed": self.seed, "variant": self.variant,
+                "seconds": self.seconds, "compile_seconds": self.compile_seconds,
+                "samples_per_second": self.spp * self.res * self.res / max(self.seconds, 1e-9),
+                **self.extra}
+
+
+def check_settings(spp, res):
+    """Raise ParameterError unless 1 <= spp <= 2^20 and 4 <= res <= 4096."""
+    if not isinstance(spp, (int, np.integer)) or not 1 <= spp <= MAX_SPP:
+        raise ParameterError("spp", spp, f"an integer in [1, {MAX_SPP}]")
+    if not isinstance(res, (int, np.integer)) or not RES_RANGE[0] <= res <= RES_RANGE[1]:
+        raise ParameterError("res", res, f"an integer in [{RES_RANGE[0]}, {RES_RANGE[1]}]")
+
+
+def pass_size(spp, res):
+    """The largest divisor of ``spp`` whose pass holds at most PASS_SAMPLES samples."""
+    limit = max(1, PASS_SAMPLES // (res * res))
+    best = 1
+    for d in range(1, int(math.isqrt(spp)) + 1):
+        if spp % d == 0:
+            for c in (d, spp // d):
+                if c <= limit:
+                    best = max(best, c)
+    return best
+
+
+def _compile_ms(history):
+    import drjit as dr
+    total = 0.0
+    for h in history:
+        if h.get("type") == dr.KernelType.JIT and not h.get("cache_hit", 0):
+            total += h.get("codegen_time", 0.0) + h.get("backend_time", 0.0)
+    return total
+
+
+def render(scene, material, spp=64, res=128, seed=0, progress=True, **scene_params):
+    """Render ``material`` in ``scene``; returns a :class:`RenderResult`.
+
+    Parameters
+    ----------
+    scene : str
+        A scene name (see :func:`brdfkit.scenes.available`) or an XML path.
+    material : brdfkit.materials.Material
+    spp, res : int
+        Samples per pixel in [1, 2^20]; image width and height in [4, 4096].
+    seed : int
+    progress : bool
+        Show a progress bar (stderr) when the render will take over a second.
+    scene_params
+        Overrides of the scene's ``<default>`` parameters (e.g. light_position).
+    """
+    import drjit as dr
+    import mitsuba as mi
+    check_settings(spp, res)
+    per_pass = pass_size(spp, res)
+    passes = spp // per_pass
+    loaded = scenes.load(scene, material, spp=per_pass, res=res, **scene_params)
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    dr.kernel_history()
+    accum, wall, compile_ms, bar = None, 0.0, 0.0, None
+    try:
+        for k in range(passes):
+            t0 = time.perf_counter()
+            img = mi.render(loaded, seed=(int(seed) * 7919 + k) & 0xFFFFFFFF, spp=per_pass)
+            img = np.array(img, dtype=np.float64)
+            wall += time.perf_counter() - t0
+            compile_ms += _compile_ms(dr.kernel_history())
+            accum = img if accum is None else accum + img
+            if k == 0 and progress and passes > 1:
+                per = max(wall - compile_ms / 1000, 1e-6)
+                if per * (passes - 1) > 1.0:
+                    from tqdm import tqdm
+                    bar = tqdm(total=passes, initial=1, unit="pass", file=sys.stderr,
+                               desc=f"{material.name} in {os.path.basename(str(scene))}",
+                               leave=False)
+            elif bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
+    image = (accum / passes).astype(np.float32)
+    compile_s = compile_ms / 1000.0
+    return RenderResult(image, str(scene), material.name, spp, res, int(seed), mi.variant(),
+                        max(wall - compile_s, 0.0), compile_s,
+                        {"passes": passes, "spp_per_pass": per_pass})
+
+
+def srgb8(image):
+    """Linear sRGB float image -> 8-bit sRGB (clipped), as Mitsuba writes PNGs."""
+    x = np.clip(np.asarray(image, np.float64), 0, 1)
+    x = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return np.round(x * 255).astype(np.uint8)
+
+
+def write_outputs(result, folder):
+    """Write ``image.exr`` (linear), ``image.png`` (sRGB) and ``render.json`` into ``folder``."""
+    import mitsuba as mi
+    os.makedirs(folder, exist_ok=True)
+    with atomic_path(os.path.join(folder, "image.exr")) as tmp:
+        mi.Bitmap(result.image).write(tmp)
+    with atomic_path(os.path.join(folder, "image.png")) as tmp:
+        mi.Bitmap(srgb8(result.image)).write(tmp)
+    atomic_write_json(os.path.join(folder, "render.json"), result.record())
+    return folder
+
+
+def read_exr(path):
+    import mitsuba as mi
+    return np.array(mi.Bitmap(path), dtype=np.float32)[..., :3]
+
+
+def reference_key(scene, material, res, spp, seed=0, scene_params=None):
+    """Cache key of a reference render: the scene XML with the material, and settings."""
+    import mitsuba as mi
+    text = scenes.scene_xml(scene, material)
+    blob = json.dumps({"xml": text, "res": res, "spp": spp, "seed": seed,
+                       "params": scene_params or {}, "variant": mi.variant()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def default_cache_dir():
+    return os.environ.get("BRDFKIT_CACHE",
+                          os.path.join(os.path.expanduser("~"), ".cache", "brdfkit"))
+
+
+def reference(scene, material, res, spp, cache_dir=None, seed=0, progress=True,
+              **scene_params):
+    """A converged render of ``material``, cached on disk by :func:`reference_key`.
+
+    Returns (image, path, was_cached).
+    """
+    cache_dir = cache_dir or default_cache_dir()
+    key = reference_key(scene, material, res, spp, seed, scene_params)
+    path = os.path.join(cache_dir, "references", f"{key}.exr")
+    if os.path.exists(path):
+        return read_exr(path), path, True
+    result = render(scene, material, spp=spp, res=res, seed=seed + 1_000_003,
+                    progress=progress, **scene_params)
+    import mitsuba as mi
+    with atomic_path(path) as tmp:
+        mi.Bitmap(result.image).write(tmp)
+    atomic_write_json(path[:-4] + ".json", result.record())
+    return result.image, path, False

@@ -1,0 +1,68 @@
+"""Assertions for a BSDF plugin's own unit tests.
+
+Each takes a BSDF object or a ``mi.load_dict`` dict (the variant must be set and
+the plugin registered, e.g. by :func:`brdfkit.set_variant` and
+``mi.register_bsdf``) and raises ``AssertionError`` with the figures when the law
+does not hold.  Keyword arguments go to the check (see :mod:`brdfkit.validate`).
+
+>>> import brdfkit, mitsuba as mi
+>>> _ = brdfkit.set_variant("llvm_ad_rgb")
+>>> assert_energy_conserving({"type": "lambert", "reflectance": 0.9})
+>>> assert_energy_conserving({"type": "lambert", "reflectance": 1.2})
+Traceback (most recent call last):
+...
+AssertionError: energy: max albedo 1.2000 at 0 deg; albedo > 1 at 0, 6, 12, ...
+"""
+
+from .validate import CHECKS, validate
+
+
+def _bsdf(bsdf):
+    import mitsuba as mi
+    return mi.load_dict(bsdf) if isinstance(bsdf, dict) else bsdf
+
+
+def _shorten(text, limit=60):
+    return text if len(text) <= limit else text[:limit].rsplit(",", 1)[0] + ", ..."
+
+
+def _assert(name, bsdf, **kwargs):
+    rec = CHECKS[name](_bsdf(bsdf), **kwargs)
+    if not rec.passed:
+        raise AssertionError(f"{name}: {_shorten(rec.summary)}") from _Details(rec)
+
+
+class _Details(Exception):
+    """Carries the full record, shown as the cause of the AssertionError."""
+
+    def __init__(self, rec):
+        import json
+        super().__init__(json.dumps(rec.to_dict(), indent=1, default=str)[:4000])
+
+
+def assert_energy_conserving(bsdf, **kwargs):
+    """Albedo <= 1 at every incident angle, and ``eval`` agrees with ``sample`` on it."""
+    _assert("energy", bsdf, **kwargs)
+
+
+def assert_reciprocal(bsdf, **kwargs):
+    """f(wi, wo) = f(wo, wi) to float32 precision."""
+    _assert("reciprocity", bsdf, **kwargs)
+
+
+def assert_sampling_matches_pdf(bsdf, **kwargs):
+    """Chi-square of ``sample`` against ``pdf``; pdf and weight consistency."""
+    _assert("sampling", bsdf, **kwargs)
+
+
+def assert_finite(bsdf, **kwargs):
+    """No NaN, Inf or negative value on adversarial inputs."""
+    _assert("finite", bsdf, **kwargs)
+
+
+def assert_valid_bsdf(bsdf, seed=0, significance=0.01):
+    """All four checks, with the significance split over them (see :func:`validate`)."""
+    results = validate(_bsdf(bsdf), seed=seed, significance=significance)
+    failed = {k: r for k, r in results.items() if not r.passed}
+    if failed:
+        raise AssertionError("; ".join(f"{k}: {_shorten(r.summary)}" for k, r in failed.items()))
