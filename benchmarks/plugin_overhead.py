@@ -50,7 +50,9 @@ def main(argv=None):
         a, b = resolve(spec_a), resolve(spec_b)
         warm = [render(args.scene, m, args.spp, args.res, seed=0, progress=False) for m in (a, b)]
         print(f"  compile (first render): {name_a} {warm[0].compile_seconds:.3f} s, "
-              f"{name_b} {warm[1].compile_seconds:.3f} s")
+              f"{name_b} {warm[1].compile_seconds:.3f} s"
+              + ("  (0: found in Dr.Jit's on-disk kernel cache)"
+                 if min(w.compile_seconds for w in warm) == 0 else ""))
         times = {name_a: [], name_b: []}
         for k in range(args.pairs):
             for name, m in ((name_a, a), (name_b, b)):

@@ -1,5 +1,7 @@
 """The plugins as Mitsuba citizens: loading, textures, traverse, AD, variants, errors."""
 
+import os
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
@@ -248,3 +250,11 @@ def test_every_variant_evaluates_samples_and_renders(variant):
                         spp=1 if variant.startswith("scalar") else 4, res=8)
     img = np.array(mi.render(scene))
     assert np.all(np.isfinite(img)) and img.max() > 0
+
+
+def test_the_readme_xml_example_loads_and_renders():
+    import re
+    with open(os.path.join(os.path.dirname(__file__), "..", "README.md")) as f:
+        xml = re.search(r"```xml\n(.*?)```", f.read(), re.S).group(1)
+    scene = mi.load_string(xml)
+    assert "Phong" in str(scene.shapes()[0].bsdf())

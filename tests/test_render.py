@@ -1,0 +1,156 @@
+"""Comparison rendering: scenes, statistical image equality, furnace laws, metrics."""
+
+import json
+import os
+
+import mitsuba as mi
+import numpy as np
+import pytest
+
+import brdfkit
+from brdfkit import materials, metrics, scenes
+from brdfkit.render import render
+from brdfkit.validate import energy
+
+
+def passes(name, scene, spp_per_pass, count, res, seed0):
+    """``count`` independent renders: per-pixel mean and per-render variance."""
+    imgs = np.stack([render(scene, materials.resolve(name), spp=spp_per_pass, res=res,
+                            seed=seed0 + k, progress=False).image for k in range(count)])
+    return imgs.mean(axis=0), imgs.var(axis=0, ddof=1)
+
+
+def test_lambert_and_diffuse_are_statistically_indistinguishable_per_pixel():
+    """Z-test per pixel and channel (as mitsuba.testing's RenderingRegressionTest),
+    independent seeds, 32 renders of 8 spp each, pooled variance (equal under H0),
+    Šidák-corrected over all pixels at a family-wise 0.01."""
+    from statistics import NormalDist
+    k, res = 32, 24
+    ma, va = passes("lambert", "point", 8, k, res, 100)
+    mb, vb = passes("diffuse", "point", 8, k, res, 500)
+    var = np.maximum((va + vb) / 2, 1e-6)
+    z = np.abs(ma - mb) / np.sqrt(2 * var / k)
+    alpha = 1 - (1 - 0.01) ** (1 / z.size)
+    assert z.max() < NormalDist().inv_cdf(1 - alpha / 2)
+    assert ma.max() > 0.5                           # the sphere is lit
+
+
+def _view_cosines(res, fov_deg=30.0, distance=4.5):
+    """cos(theta_view) at each pixel centre for the scenes' camera and unit sphere
+    (NaN where the pixel's central ray misses or grazes the silhouette)."""
+    t = np.tan(np.radians(fov_deg) / 2)
+    u = (np.arange(res) + 0.5) / res * 2 - 1
+    x, y = np.meshgrid(u * t, -u * t)
+    d = np.stack([x, y, -np.ones_like(x)], -1)
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    o = np.array([0, 0, distance])
+    b = d @ o
+    disc = b ** 2 - (o @ o - 1)
+    hit = disc > 0
+    s = -b - np.sqrt(np.where(hit, disc, 0))
+    n = o + s[..., None] * d
+    cos = -(d * n).sum(-1)
+    return np.where(hit & (cos > 0.3), cos, np.nan)   # away from the silhouette
+
+
+@pytest.mark.parametrize("spec, far_from_one", [
+    ({"type": "lambert", "reflectance": 1.0}, False),
+    ({"type": "roughconductor", "distribution": "ggx", "alpha": 1.0, "material": "none"}, True),
+    ({"type": "phong", "form": "brdf", "exponent": 1, "diffuse_reflectance": 0.0,
+      "specular_reflectance": 0.8}, True),
+])
+def test_furnace_pixels_equal_the_directional_albedo(spec, far_from_one):
+    """In the unit furnace a convex object's pixel is its albedo at the view angle:
+    Lambert (R = 1) is invisible, roughconductor (F = 1) is darker than the
+    background by its energy loss, Phong's brdf form (n = 1, ks = 0.8) glows."""
+    from statistics import NormalDist
+    res, k = 32, 16
+    mean, var = passes(spec, "furnace", 64, k, res, 1)
+    img, se = mean.mean(axis=2), np.sqrt(var.mean(axis=2) / k)
+    cos = _view_cosines(res)
+    inside = np.isfinite(cos)
+    angles = np.linspace(0, 73, 30)
+    rec = energy.energy(mi.load_dict(spec), angles=angles, mode="radiance")
+    albedo = np.array([a["quadrature"] for a in rec.figures["albedo"]])
+    expected = np.interp(np.degrees(np.arccos(cos[inside])), angles, albedo)
+    # per pixel: Monte Carlo error (z Šidák-corrected over the pixels) plus 0.003 for
+    # the albedo varying over a pixel's footprint and the interpolation in angle
+    z = NormalDist().inv_cdf(1 - (1 - (1 - 0.01) ** (1 / inside.sum())) / 2)
+    assert np.all(np.abs(img[inside] - expected) <= z * se[inside] + 0.003)
+    corners = img[[0, 0, -1, -1], [0, -1, 0, -1]]
+    assert np.allclose(corners, 1.0, atol=1e-6)     # the background is the furnace
+    if far_from_one:
+        assert np.abs(img[inside].mean() - 1) > 0.2
+    else:
+        assert abs(img[inside].mean() - 1) < 2e-3
+    if spec["type"] == "phong":
+        assert img[inside].max() > 1.5
+
+
+@pytest.mark.parametrize("variant", ["scalar_rgb", "llvm_ad_rgb"])
+@pytest.mark.parametrize("scene", ["directional", "point", "spot", "ambient", "furnace"])
+def test_every_scene_loads_and_renders(variant, scene):
+    brdfkit.set_variant(variant)
+    for name in ("lambert", "phong-normalized"):
+        img = render(scene, materials.resolve(name), spp=1, res=8, progress=False).image
+        assert img.shape == (8, 8, 3) and np.all(np.isfinite(img)) and img.max() > 0
+
+
+def test_scenes_open_in_plain_mitsuba_with_their_default_material():
+    for scene in scenes.available():
+        s = mi.load_file(scenes.path_of(scene), spp=1, res=8)
+        assert "diffuse" in str(s.shapes()[0].bsdf()).lower()
+
+
+def test_scene_parameters_are_substitutable_and_checked():
+    a = render("spot", materials.resolve("lambert"), spp=4, res=16, progress=False).image
+    b = render("spot", materials.resolve("lambert"), spp=4, res=16, progress=False,
+               cutoff_angle=30).image
+    assert b.sum() > a.sum()             # a wider cone lights more of the sphere
+    with pytest.raises(brdfkit.ParameterError, match="cutoff_angle"):
+        render("spot", materials.resolve("lambert"), spp=4, res=16, cutof_angle=30)
+
+
+def test_metrics_are_zero_against_itself_and_grow_with_noise():
+    img = render("point", materials.resolve("phong-normalized"), spp=16, res=32,
+                 progress=False).image
+    assert all(v == 0 for v in metrics.compare(img, img).values())
+    gen = np.random.default_rng(0)
+    previous = None
+    for sigma in (0.01, 0.03, 0.1, 0.3):
+        noisy = np.clip(img + sigma * gen.normal(size=img.shape), 0, None)
+        values = metrics.compare(noisy, img)
+        if previous:
+            assert all(values[k] > previous[k] for k in values), (values, previous)
+        previous = values
+
+
+def test_render_rejects_nonsense_settings():
+    m = materials.resolve("lambert")
+    for kwargs, name in (({"spp": 0}, "spp"), ({"res": 100000}, "res"), ({"spp": 2.5}, "spp")):
+        with pytest.raises(brdfkit.ParameterError, match=name):
+            render("point", m, **kwargs)
+    with pytest.raises(brdfkit.ParameterError, match="--scene"):
+        render("moon", m)
+
+
+def test_render_outputs_and_reference_cache(tmp_path):
+    from brdfkit.comparison import run_comparison
+    mats = [materials.resolve(n) for n in ("lambert", "ggx-0.1")]
+    out = tmp_path / "out"
+    kw = dict(spp=4, res=16, reference_material=materials.resolve("ggx-0.1"),
+              reference_spp=64, cache_dir=str(tmp_path / "cache"), progress=False)
+    first = run_comparison("point", mats, str(out), **kw)
+    second = run_comparison("point", mats, str(out), **kw)
+    assert not first["reference"]["cached"] and second["reference"]["cached"]
+    rec = json.loads((out / "lambert" / "render.json").read_text())
+    assert rec["spp"] == 4 and rec["seconds"] >= 0 and rec["compile_seconds"] >= 0
+    from brdfkit.render import read_exr
+    img = read_exr(str(out / "lambert" / "image.exr"))
+    assert img.shape == (16, 16, 3)
+    assert (out / "panel.png").stat().st_size > 1000
+    m = {r["material"]: r["metrics"] for r in second["materials"]}
+    assert m["lambert"]["relmse"] > 10 * m["ggx-0.1"]["relmse"]   # closer to itself
+    third = run_comparison("point", mats, str(out), **{**kw, "reference_spp": 32})
+    assert not third["reference"]["cached"]                       # spp is in the key
+    assert os.path.exists(out / "ggx-0.1" / "difference.png")
