@@ -32,67 +32,100 @@ def _frame(c):
 
 
 class LobeDomain:
-    """Sphere parameterised by (phi, s) about ``center`` with stretch ``k`` >= 1."""
+    """Sphere parameterised by (phi, s) about ``center`` with stretch ``k`` >= 1.
+
+    The maps work on Dr.Jit double-precision arrays (``mi.Vector2d``,
+    ``mi.Vector3d``) of the active variant; the frame and k enter the kernels as
+    opaque variables, so a new domain compiles no new kernel.
+    """
+
+    bounds = ((-np.pi, -1.0), (np.pi, 1.0))
 
     def __init__(self, center=(0.0, 0.0, 1.0), k=1.0):
         self.frame = _frame(center)
         self.center = self.frame[2]
         self.k = float(k)
 
-    bounds = ((-np.pi, -1.0), (np.pi, 1.0))
+    def _opaque(self):
+        import drjit as dr
+        import mitsuba as mi
+        rows = [mi.Vector3d(*[dr.opaque(mi.Float64, float(v)) for v in row])
+                for row in self.frame]
+        return rows, dr.opaque(mi.Float64, self.k)
 
     def forward(self, p):
-        """(N, 2) parameters -> (N, 3) unit directions."""
-        p = np.asarray(p, float).reshape(-1, 2)
-        q = np.clip((1 - p[:, 1]) / 2, 0, 1)
-        d = 2 * q ** self.k
-        sin_t = np.sqrt(np.maximum(d * (2 - d), 0))
-        local = np.stack([sin_t * np.cos(p[:, 0]), sin_t * np.sin(p[:, 0]), 1 - d], -1)
-        return local @ self.frame
+        """Parameters (mi.Vector2d) -> unit directions (mi.Vector3d)."""
+        import drjit as dr
+        (sx, ty, cz), k = self._opaque()
+        q = dr.clip((1 - p.y) * 0.5, 0.0, 1.0)
+        d = 2 * dr.power(q, k)
+        sin_t = dr.safe_sqrt(d * (2 - d))
+        sp, cp = dr.sincos(p.x)
+        return sx * (sin_t * cp) + ty * (sin_t * sp) + cz * (1 - d)
 
     def backward(self, w):
-        """(N, 3) directions -> (N, 2) parameters (1 - cos from the chord, for precision)."""
-        local = np.asarray(w, float).reshape(-1, 3) @ self.frame.T
-        d = 0.5 * (local[:, 0] ** 2 + local[:, 1] ** 2 + (local[:, 2] - 1) ** 2)
-        norm = np.maximum(np.einsum("ij,ij->i", local, local), 1e-300)
-        d = np.clip(d / norm, 0, 2)
-        q = (d / 2) ** (1 / self.k)
-        return np.stack([np.arctan2(local[:, 1], local[:, 0]), 1 - 2 * q], -1)
+        """Directions (mi.Vector3d) -> parameters (mi.Vector2d); 1 - cos from the chord."""
+        import drjit as dr
+        import mitsuba as mi
+        (sx, ty, cz), k = self._opaque()
+        x, y, z = dr.dot(w, sx), dr.dot(w, ty), dr.dot(w, cz)
+        norm = dr.maximum(x * x + y * y + z * z, 1e-300)
+        d = dr.clip(0.5 * (x * x + y * y + (z - 1) * (z - 1)) / norm, 0.0, 2.0)
+        q = dr.power(d * 0.5, 1 / k)
+        return mi.Vector2d(dr.atan2(y, x), 1 - 2 * q)
 
     def jacobian(self, p):
-        """d(solid angle) / (d phi d s) at parameters ``p``."""
-        q = np.clip((1 - np.asarray(p, float).reshape(-1, 2)[:, 1]) / 2, 0, 1)
-        return self.k * q ** (self.k - 1)
+        """d(solid angle) / (d phi d s) at parameters ``p`` (mi.Float64)."""
+        import drjit as dr
+        _, k = self._opaque()
+        q = dr.clip((1 - p.y) * 0.5, 0.0, 1.0)
+        return k * dr.power(q, k - 1)
 
     def grid(self, n_s):
-        """Midpoints of an n_s x 2 n_s grid and the parameter area of one cell."""
+        """Midpoints (mi.Vector2d) of an n_s x 2 n_s grid and one cell's parameter area."""
+        import drjit as dr
+        import mitsuba as mi
         (x0, y0), (x1, y1) = self.bounds
         n_phi = 2 * n_s
-        xs = x0 + (np.arange(n_phi) + 0.5) * (x1 - x0) / n_phi
-        ys = y0 + (np.arange(n_s) + 0.5) * (y1 - y0) / n_s
-        px, py = np.meshgrid(xs, ys)
-        return np.stack([px.ravel(), py.ravel()], -1), (x1 - x0) * (y1 - y0) / (n_phi * n_s)
+        i = dr.arange(mi.UInt32, n_phi * n_s)
+        row = i // n_phi
+        col = i - row * n_phi
+        p = mi.Vector2d(x0 + (mi.Float64(col) + 0.5) * ((x1 - x0) / n_phi),
+                        y0 + (mi.Float64(row) + 0.5) * ((y1 - y0) / n_s))
+        return p, (x1 - x0) * (y1 - y0) / (n_phi * n_s)
 
     def quadrature_points(self, n_s, sub=8):
-        """Midpoint-rule points and parameter areas on an n_s x 2 n_s grid.
+        """Midpoint-rule points (mi.Vector2d) and parameter areas (mi.Float64).
 
         Cells that the horizon (z = 0) cuts are split into sub x sub cells: the
         integrand of a one-sided BSDF has a kink or a jump there, which would
         otherwise dominate the error (and make it erratic in n_s).
         """
+        import drjit as dr
+        import mitsuba as mi
         p, area = self.grid(n_s)
         (x0, y0), (x1, y1) = self.bounds
         hx, hy = (x1 - x0) / (2 * n_s), (y1 - y0) / n_s
-        corners = [self.forward(p + np.array([dx * hx / 2, dy * hy / 2]))[:, 2]
-                   for dx in (-1, 1) for dy in (-1, 1)]
-        corners = np.stack(corners + [self.forward(p)[:, 2]])
-        cut = (corners.max(axis=0) > 0) & (corners.min(axis=0) <= 0)
-        offsets = (np.arange(sub) + 0.5) / sub - 0.5
-        ox, oy = np.meshgrid(offsets * hx, offsets * hy)
-        fine = (p[cut][:, None, :] + np.stack([ox.ravel(), oy.ravel()], -1)[None]).reshape(-1, 2)
-        points = np.concatenate([p[~cut], fine])
-        weights = np.concatenate([np.full((~cut).sum(), area),
-                                  np.full(len(fine), area / sub ** 2)])
+        zs = [self.forward(mi.Vector2d(p.x + dx * hx / 2, p.y + dy * hy / 2)).z
+              for dx in (-1, 1) for dy in (-1, 1)] + [self.forward(p).z]
+        zmax, zmin = zs[0], zs[0]
+        for z in zs[1:]:
+            zmax, zmin = dr.maximum(zmax, z), dr.minimum(zmin, z)
+        cut = (zmax > 0) & (zmin <= 0)
+        keep = dr.gather(mi.Vector2d, p, dr.compress(~cut))
+        cut_idx = dr.compress(cut)
+        n_cut = dr.width(cut_idx)
+        if n_cut == 0:
+            return keep, dr.full(mi.Float64, area, dr.width(keep))
+        j = dr.arange(mi.UInt32, n_cut * sub * sub)
+        cell = dr.gather(mi.Vector2d, p, dr.gather(mi.UInt32, cut_idx, j // (sub * sub)))
+        r = j % (sub * sub)
+        ox = (mi.Float64(r % sub) + 0.5) / sub - 0.5
+        oy = (mi.Float64(r // sub) + 0.5) / sub - 0.5
+        fine = mi.Vector2d(cell.x + ox * hx, cell.y + oy * hy)
+        points = mi.Vector2d(dr.concat([keep.x, fine.x]), dr.concat([keep.y, fine.y]))
+        weights = dr.concat([dr.full(mi.Float64, area, dr.width(keep)),
+                             dr.full(mi.Float64, area / sub ** 2, dr.width(fine))])
         return points, weights
 
     def __repr__(self):

@@ -17,6 +17,7 @@ components have no ``eval`` to integrate: for them only the Monte Carlo curve is
 reported and checked against 1.
 """
 
+import drjit as dr
 import mitsuba as mi
 import numpy as np
 
@@ -42,30 +43,49 @@ def _has_delta(bsdf):
     return bool(bsdf.m_flags & int(mi.BSDFFlags.Delta))
 
 
+def _finite_or_zero(spectrum):
+    """(spectrum with non-finite channels set to 0, count of non-finite values)."""
+    bad = 0
+    out = []
+    for c in range(len(spectrum)):
+        ok = dr.isfinite(spectrum[c])
+        bad += int(dr.count(~ok)[0]) if dr.is_array_v(dr.count(~ok)) else int(dr.count(~ok))
+        out.append(dr.select(ok, spectrum[c], 0.0))
+    return out, bad
+
+
 def monte_carlo(bsdf, angles, samples, seed, mode=MODE):
-    """Per angle: mean weight (C,) and its standard error (C,), and the samples."""
-    gen = query.rng(seed)
+    """Per angle: mean weight (A, C), its standard error (A, C), and the samples.
+
+    The samples are kept in Dr.Jit: ``{"wo", "pdf", "value", "non_finite"}`` with
+    ``value`` the largest channel of weight * pdf (= f cos, where the pdf is right).
+    """
     n_a = len(angles)
-    wi = np.repeat(query.incident(angles), samples, axis=0)
-    s = query.sample(bsdf, wi, gen.random(n_a * samples), gen.random((n_a * samples, 2)),
-                     mode)
-    w = s["weight"].reshape(len(s["weight"]), n_a, samples)
-    s["non_finite"] = int((~np.isfinite(w)).sum())
-    w = np.where(np.isfinite(w), w, 0.0)
-    mean = w.mean(axis=2)
-    stderr = w.std(axis=2, ddof=1) / np.sqrt(samples)
-    return mean.T, stderr.T, s
+    idx = dr.arange(mi.UInt32, n_a * samples)
+    theta = dr.gather(mi.Float, mi.Float(np.radians(angles)), idx // samples)
+    wi = query.spherical_jit(theta, mi.Float(0.0))
+    u1, u2x, u2y = query.uniforms(n_a * samples, 3, seed, stream=1)
+    bs, weight = query.sample_jit(bsdf, wi, u1, mi.Point2f(u2x, u2y), mode)
+    w, bad = _finite_or_zero(weight)
+    mean = np.stack([np.array(dr.block_sum(mi.Float64(x), samples)) for x in w], -1) / samples
+    sq = np.stack([np.array(dr.block_sum(mi.Float64(x) * mi.Float64(x), samples)) for x in w],
+                  -1) / samples
+    var = np.maximum(sq - mean ** 2, 0) * samples / (samples - 1)
+    value = query.channel_max(mi.Spectrum(*w) if mi.is_spectral else mi.Color3f(*w)) * bs.pdf
+    value = dr.select(dr.isfinite(value), value, 0.0)
+    return mean, np.sqrt(var / samples), {"wo": bs.wo, "value": value, "non_finite": bad}
 
 
 def fitted_domains(bsdf, angles, s, samples, mode=MODE):
     """A LobeDomain per angle, centred where the sampled ``eval`` peaks."""
     n_a = len(angles)
-    wo = s["wo"].reshape(n_a, samples, 3)
-    value = (s["weight"] * s["pdf"]).max(axis=0).reshape(n_a, samples)
-    value = np.where(np.isfinite(value), value, 0)
-    best = value.argmax(axis=1)
-    centers = [wo[a, best[a]] if value[a, best[a]] > 0 else np.array([0.0, 0, 1])
-               for a in range(n_a)]
+    peak = dr.block_reduce(dr.ReduceOp.Max, s["value"], samples)
+    idx = dr.arange(mi.UInt32, n_a * samples)
+    is_peak = s["value"] == dr.gather(mi.Float, peak, idx // samples)
+    first = dr.block_reduce(dr.ReduceOp.Min, dr.select(is_peak, idx, 0xFFFFFFFF), samples)
+    wo = np.array(dr.gather(mi.Vector3f, s["wo"], first), dtype=np.float64).T.reshape(-1, 3)
+    peak = np.array(peak)
+    centers = [wo[a] if peak[a] > 0 else np.array([0.0, 0, 1]) for a in range(n_a)]
     pts = [domain.probe_points(c) for c in centers]
     wi = np.repeat(query.incident(angles), len(pts[0]) + 1, axis=0)
     wo_probe = np.concatenate([np.vstack([c, p]) for c, p in zip(centers, pts)])
@@ -82,13 +102,15 @@ def quadrature(bsdf, angles, domains, n_s, mode=MODE, counts=None):
     out = []
     for theta, dom in zip(angles, domains):
         p, area = dom.quadrature_points(n_s)
-        wo = dom.forward(p)
-        wi = np.repeat(query.incident([theta]), len(wo), axis=0)
-        f = query.evaluate(bsdf, wi, wo, mode)
-        bad = ~np.isfinite(f)
+        wo = mi.Vector3f(dom.forward(p))
+        t = np.radians(theta)
+        wi = mi.Vector3f(dr.opaque(mi.Float, np.sin(t)), 0.0, dr.opaque(mi.Float, np.cos(t)))
+        wi = dr.zeros(mi.Vector3f, dr.width(wo)) + wi
+        f, bad = _finite_or_zero(query.evaluate_jit(bsdf, wi, wo, mode))
         if counts is not None:
-            counts["non_finite"] = counts.get("non_finite", 0) + int(bad.sum())
-        out.append((np.where(bad, 0.0, f) * (dom.jacobian(p) * area)).sum(axis=1))
+            counts["non_finite"] = counts.get("non_finite", 0) + bad
+        weight = dom.jacobian(p) * area
+        out.append([float(dr.sum(mi.Float64(x) * weight)[0]) for x in f])
     return np.array(out)
 
 

@@ -1,10 +1,15 @@
-"""Vectorised queries of a Mitsuba BSDF in its local frame, returning numpy arrays.
+"""Vectorised queries of a Mitsuba BSDF in its local frame.
 
 Every check goes through these few functions, so that how a BSDF is asked
-(surface interaction, context, wavelengths) is decided in one place.  They need
-a JIT variant (``llvm_*`` or ``cuda_*``): in ``scalar_*`` variants one query is
-one Python call per direction.
+(surface interaction, context, wavelengths) is decided in one place.  The
+``*_jit`` functions take and return Dr.Jit arrays and are what the checks' hot
+paths use (data stays in the JIT; only reductions come back); the plain ones
+take and return numpy arrays, for small query sets and for tests.  They need a
+JIT variant (``llvm_*`` or ``cuda_*``): in ``scalar_*`` variants one query is one
+Python call per direction.
 """
+
+import time
 
 import drjit as dr
 import mitsuba as mi
@@ -14,6 +19,29 @@ from ..errors import EnvironmentProblem
 
 #: Wavelengths (nm) the spectral variants are queried at, one per channel.
 SPECTRAL_WAVELENGTHS = (400.0, 500.0, 600.0, 700.0)
+
+#: Directions queried (eval, pdf or sample: one each) and seconds spent in the calls,
+#: since the last :func:`reset_stats`; the check-speed benchmark reads them.
+STATS = {"queries": 0, "seconds": 0.0}
+
+
+def reset_stats():
+    STATS.update(queries=0, seconds=0.0)
+
+
+class timed:
+    """Context manager adding ``count`` queries and the time taken to :data:`STATS`."""
+
+    def __init__(self, count):
+        self.count = count
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+
+    def __exit__(self, *exc):
+        STATS["queries"] += self.count
+        STATS["seconds"] += time.perf_counter() - self.t0
+        return False
 
 
 def require_jit():
@@ -25,16 +53,17 @@ def require_jit():
 
 
 def directions(v):
-    """An (N, 3) array of local directions as an mi.Vector3f."""
+    """An mi.Vector3f from an (N, 3) array (or an mi.Vector3f/Vector3d, converted)."""
+    if isinstance(v, (mi.Vector3f, mi.Vector3d)):
+        return mi.Vector3f(v)
     v = np.asarray(v, dtype=np.float32).reshape(-1, 3)
     return mi.Vector3f(v[:, 0], v[:, 1], v[:, 2])
 
 
 def interaction(wi):
     """A SurfaceInteraction3f at uv (0.5, 0.5) with a z-up frame and incident ``wi``."""
-    wi = directions(wi) if not isinstance(wi, mi.Vector3f) else wi
-    n = dr.width(wi)
-    si = dr.zeros(mi.SurfaceInteraction3f, n)
+    wi = directions(wi)
+    si = dr.zeros(mi.SurfaceInteraction3f, dr.width(wi))
     si.wi = wi
     si.uv = mi.Point2f(0.5, 0.5)
     si.n = mi.Normal3f(0, 0, 1)
@@ -44,40 +73,81 @@ def interaction(wi):
     return si
 
 
-def _channels(spectrum):
-    return np.atleast_2d(np.array(spectrum, dtype=np.float64))
-
-
 def context(mode="radiance"):
     ctx = mi.BSDFContext()
     ctx.mode = mi.TransportMode.Radiance if mode == "radiance" else mi.TransportMode.Importance
     return ctx
 
 
-def eval_pdf(bsdf, wi, wo, mode="radiance"):
-    """(f cos(theta_o) as (C, N), pdf as (N,)) through ``eval`` and ``pdf`` separately."""
+def channels(spectrum):
+    """A Dr.Jit Spectrum as a (C, N) float64 numpy array."""
+    return np.atleast_2d(np.array(spectrum, dtype=np.float64))
+
+
+def channel_max(spectrum):
+    """Largest channel of a Dr.Jit Spectrum, as a Float."""
+    out = spectrum[0]
+    for c in range(1, len(spectrum)):
+        out = dr.maximum(out, spectrum[c])
+    return out
+
+
+def evaluate_jit(bsdf, wi, wo, mode="radiance"):
+    """f cos(theta_o) (Dr.Jit Spectrum) for Dr.Jit or numpy directions."""
+    si, wo = interaction(wi), directions(wo)
+    with timed(dr.width(wo)):
+        value = bsdf.eval(context(mode), si, wo)
+        dr.eval(value)
+    return value
+
+
+def eval_pdf_jit(bsdf, wi, wo, mode="radiance"):
+    """(f cos(theta_o), pdf) through ``eval`` and ``pdf`` separately (Dr.Jit)."""
     si, wo = interaction(wi), directions(wo)
     ctx = context(mode)
-    value = bsdf.eval(ctx, si, wo)
-    pdf = bsdf.pdf(ctx, si, wo)
-    return _channels(value), np.array(pdf, dtype=np.float64)
+    with timed(2 * dr.width(wo)):
+        value, pdf = bsdf.eval(ctx, si, wo), bsdf.pdf(ctx, si, wo)
+        dr.eval(value, pdf)
+    return value, pdf
+
+
+def sample_jit(bsdf, wi, u1, u2, mode="radiance"):
+    """``bsdf.sample`` for Dr.Jit inputs; returns (BSDFSample3f, weight)."""
+    si = interaction(wi)
+    with timed(dr.width(u1)):
+        bs, weight = bsdf.sample(context(mode), si, u1, u2)
+        dr.eval(bs, weight)
+    return bs, weight
 
 
 def evaluate(bsdf, wi, wo, mode="radiance"):
-    """f cos(theta_o) as a (C, N) array."""
-    si, wo = interaction(wi), directions(wo)
-    return _channels(bsdf.eval(context(mode), si, wo))
+    """f cos(theta_o) as a (C, N) numpy array."""
+    return channels(evaluate_jit(bsdf, wi, wo, mode))
+
+
+def eval_pdf(bsdf, wi, wo, mode="radiance"):
+    """(f cos(theta_o) as (C, N), pdf as (N,)), numpy."""
+    value, pdf = eval_pdf_jit(bsdf, wi, wo, mode)
+    return channels(value), np.array(pdf, dtype=np.float64)
 
 
 def sample(bsdf, wi, u1, u2, mode="radiance"):
     """Sample ``bsdf``: dict of numpy arrays wo (N, 3), pdf (N,), weight (C, N)."""
-    si = interaction(wi)
     u1 = mi.Float(np.asarray(u1, dtype=np.float32))
     u2 = np.asarray(u2, dtype=np.float32).reshape(-1, 2)
-    bs, weight = bsdf.sample(context(mode), si, u1, mi.Point2f(u2[:, 0], u2[:, 1]))
+    bs, weight = sample_jit(bsdf, wi, u1, mi.Point2f(u2[:, 0], u2[:, 1]), mode)
     return {"wo": np.array(bs.wo, dtype=np.float64).T.reshape(-1, 3),
             "pdf": np.array(bs.pdf, dtype=np.float64).ravel(),
-            "weight": _channels(weight)}
+            "weight": channels(weight)}
+
+
+def uniforms(count, dims, seed, stream=0):
+    """``dims`` arrays of ``count`` uniform float32 numbers in [0, 1) (Dr.Jit PCG32)."""
+    idx = dr.arange(mi.UInt64, count)
+    v0, v1 = mi.sample_tea_32(mi.UInt32(idx), mi.UInt32((int(seed) * 1_000_003 + stream)
+                                                         & 0xFFFFFFFF))
+    gen = mi.PCG32(initstate=v0, initseq=v1)
+    return [gen.next_float32() for _ in range(dims)]
 
 
 def spherical(theta, phi):
@@ -87,11 +157,18 @@ def spherical(theta, phi):
     return np.stack([s * np.cos(phi), s * np.sin(phi), np.cos(theta)], axis=-1)
 
 
+def spherical_jit(theta, phi):
+    """mi.Vector3f for Dr.Jit polar and azimuth angles."""
+    st, ct = dr.sincos(theta)
+    sp, cp = dr.sincos(phi)
+    return mi.Vector3f(st * cp, st * sp, ct)
+
+
 def incident(theta_deg):
     """Incident directions in the xz-plane for polar angles in degrees, (N, 3)."""
     return spherical(np.radians(np.asarray(theta_deg, float)), 0.0)
 
 
 def rng(seed):
-    """The numpy generator every check draws its random numbers from."""
+    """The numpy generator the checks draw their small random sets from."""
     return np.random.default_rng(np.random.SeedSequence([int(seed), 0xB2DF]))

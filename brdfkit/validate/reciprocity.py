@@ -9,9 +9,15 @@ directions move by a few float32 ulps.  That local noise floor is measured by
 evaluating f twice more at directions rotated by ``PERTURBATION`` rad in random
 directions (this also exposes cancellation inside the BSDF, such as a half
 vector of nearly opposite directions), and a pair fails when its asymmetry
-exceeds ``SAFETY`` times the larger change plus ``RELATIVE_FLOOR`` times f.
+exceeds ``SAFETY`` times the larger change plus ``RELATIVE_FLOOR`` times f plus
+``COSINE_ULPS`` ulps of 1 relative to the smaller cosine, times f: a cosine
+computed as a dot product of unit vectors carries an absolute error of a few
+ulps, so a factor of f that depends on a cosine c near grazing is known only to
+a relative eps/c.
 """
 
+import drjit as dr
+import mitsuba as mi
 import numpy as np
 
 from . import query
@@ -24,51 +30,58 @@ SAFETY = 8.0
 #: Relative error allowed everywhere: about 100 float32 roundings.
 RELATIVE_FLOOR = 100 * 2.0 ** -24
 
+#: Absolute error, in ulps of 1, of a cosine computed inside a BSDF.
+COSINE_ULPS = 8.0
 
-def random_pairs(count, gen):
-    """(wi, wo) arrays of ``count`` upper-hemisphere directions, with near-grazing ones."""
-    def hemisphere(n):
-        z = gen.random(n)
-        phi = 2 * np.pi * gen.random(n)
-        return query.spherical(np.arccos(z), phi)
+TWO_PI = float(2 * np.pi)
 
-    wi, wo = hemisphere(count), hemisphere(count)
+
+def _hemisphere(u, v):
+    return query.spherical_jit(dr.acos(u), TWO_PI * v)
+
+
+def _grazing(u, v):
+    return query.spherical_jit(float(np.pi / 2) - 1e-3 * u, TWO_PI * v)
+
+
+def _rotate(w, angle, u):
+    """``w`` rotated by ``angle`` (rad) toward the tangent direction at azimuth 2 pi u."""
+    frame = mi.Frame3f(w)
+    s, c = dr.sincos(TWO_PI * u)
+    sa, ca = dr.sincos(angle)
+    return w * ca + (frame.s * c + frame.t * s) * sa
+
+
+def _upper(w):
+    return mi.Vector3f(w.x, w.y, dr.abs(w.z))
+
+
+def random_pairs(count, seed, batch):
+    """(wi, wo) as mi.Vector3f for ``count`` pairs (see the module docstring)."""
+    u = query.uniforms(count, 8, seed, stream=100 + batch)
+    idx = dr.arange(mi.UInt32, count)
     k = count // 30
-    for arr, sl in ((wi, slice(0, k)), (wo, slice(k, 2 * k)), (wi, slice(2 * k, 3 * k)),
-                    (wo, slice(2 * k, 3 * k))):
-        n = sl.stop - sl.start
-        arr[sl] = query.spherical(np.pi / 2 - 1e-3 * gen.random(n), 2 * np.pi * gen.random(n))
-    sl = slice(3 * k, 4 * k)
-    mirror = wi[sl] * np.array([-1.0, -1.0, 1.0])
-    angle = np.exp(gen.uniform(np.log(1e-4), np.log(0.3), k))
-    wo[sl] = _rotate(mirror, angle, gen)
-    wo[sl, 2] = np.abs(wo[sl, 2])
-    return wi, wo
-
-
-def _rotate(w, angle, gen):
-    """``w`` rotated by ``angle`` (rad) toward random tangent directions."""
-    t = gen.normal(size=w.shape)
-    t -= np.einsum("ij,ij->i", t, w)[:, None] * w
-    t /= np.maximum(np.linalg.norm(t, axis=1), 1e-30)[:, None]
-    angle = np.broadcast_to(angle, len(w))[:, None]
-    return w * np.cos(angle) + t * np.sin(angle)
-
-
-def _nudge(w, gen):
-    out = _rotate(w, PERTURBATION, gen)
-    out[:, 2] = np.abs(out[:, 2])
-    return out
+    wi, wo = _hemisphere(u[0], u[1]), _hemisphere(u[2], u[3])
+    graze_i = (idx < k) | ((idx >= 2 * k) & (idx < 3 * k))
+    graze_o = (idx >= k) & (idx < 3 * k)
+    wi = dr.select(graze_i, _grazing(u[4], u[5]), wi)
+    wo = dr.select(graze_o, _grazing(u[6], u[7]), wo)
+    near_mirror = (idx >= 3 * k) & (idx < 4 * k)
+    lo, hi = float(np.log(1e-4)), float(np.log(0.3))
+    angle = dr.exp(lo + (hi - lo) * u[4])
+    mirrored = _upper(_rotate(mi.Vector3f(-wi.x, -wi.y, wi.z), angle, u[5]))
+    return wi, dr.select(near_mirror, mirrored, wo)
 
 
 def brdf(bsdf, wi, wo, mode="radiance"):
-    """f(wi, wo) = eval / cos(theta_o) as (C, N); 0 where cos(theta_o) <= 0."""
-    f = query.evaluate(bsdf, wi, wo, mode)
-    cos_o = np.asarray(wo, np.float32)[:, 2].astype(np.float64)
-    return np.where(cos_o > 0, f / np.where(cos_o > 0, cos_o, 1), 0.0)
+    """f(wi, wo) = eval / cos(theta_o) per channel (Dr.Jit); 0 where cos(theta_o) <= 0."""
+    f = query.evaluate_jit(bsdf, wi, wo, mode)
+    cos_o = wo.z
+    return [dr.select(cos_o > 0, f[c] / dr.select(cos_o > 0, cos_o, 1.0), 0.0)
+            for c in range(len(f))]
 
 
-def reciprocity(bsdf, pairs=1_000_000, seed=0, batch=250_000):
+def reciprocity(bsdf, pairs=1_000_000, seed=0, batch=1 << 20):
     """Check f(wi, wo) = f(wo, wi) over ``pairs`` random direction pairs.
 
     Returns
@@ -79,37 +92,48 @@ def reciprocity(bsdf, pairs=1_000_000, seed=0, batch=250_000):
         values); ``violations`` (pairs beyond the float32 threshold).
     """
     query.require_jit()
-    gen = query.rng(seed)
     max_rel, sum_sq, count, violations, non_finite = 0.0, 0.0, 0, 0, 0
-    worst = None
-    worst_excess = -np.inf
-    for start in range(0, pairs, batch):
+    worst, worst_excess = None, -np.inf
+    for b, start in enumerate(range(0, pairs, batch)):
         n = min(batch, pairs - start)
-        wi, wo = random_pairs(n, gen)
-        a, b = brdf(bsdf, wi, wo), brdf(bsdf, wo, wi)
-        sensitivity = np.maximum(np.abs(brdf(bsdf, _nudge(wi, gen), _nudge(wo, gen)) - a),
-                                 np.abs(brdf(bsdf, _nudge(wi, gen), _nudge(wo, gen)) - a))
-        scale = np.maximum(np.abs(a), np.abs(b))
-        diff = np.abs(a - b)
-        finite = np.isfinite(diff) & np.isfinite(scale)
-        non_finite += int((~finite.all(axis=0)).sum())
-        rel = np.where(finite & (scale > 0), diff / np.where(scale > 0, scale, 1), 0.0)
-        allowed = SAFETY * sensitivity + RELATIVE_FLOOR * scale + 1e-30
-        excess = np.where(finite, diff / allowed, 0.0).max(axis=0)
-        rel = rel.max(axis=0)
-        violations += int((excess > 1).sum())
-        max_rel = max(max_rel, float(rel.max()))
-        sum_sq += float((rel ** 2).sum())
+        wi, wo = random_pairs(n, seed, b)
+        u = query.uniforms(n, 4, seed, stream=200 + b)
+        a, r = brdf(bsdf, wi, wo), brdf(bsdf, wo, wi)
+        n1 = brdf(bsdf, _upper(_rotate(wi, PERTURBATION, u[0])),
+                  _upper(_rotate(wo, PERTURBATION, u[1])))
+        n2 = brdf(bsdf, _upper(_rotate(wi, PERTURBATION, u[2])),
+                  _upper(_rotate(wo, PERTURBATION, u[3])))
+        rel, excess, finite = mi.Float(0.0), mi.Float(0.0), mi.Bool(True)
+        cos_min = dr.maximum(dr.minimum(wi.z, wo.z), 1e-7)
+        floor = RELATIVE_FLOOR + COSINE_ULPS * 2.0 ** -24 / cos_min
+        for c in range(len(a)):
+            scale = dr.maximum(dr.abs(a[c]), dr.abs(r[c]))
+            diff = dr.abs(a[c] - r[c])
+            ok = dr.isfinite(diff) & dr.isfinite(scale)
+            finite &= ok
+            sensitivity = dr.maximum(dr.abs(n1[c] - a[c]), dr.abs(n2[c] - a[c]))
+            allowed = SAFETY * sensitivity + floor * scale + 1e-30
+            rel = dr.maximum(rel, dr.select(ok & (scale > 0), diff / scale, 0.0))
+            excess = dr.maximum(excess, dr.select(ok & dr.isfinite(allowed),
+                                                  diff / allowed, 0.0))
+        dr.eval(rel, excess, finite)
+        non_finite += int(dr.count(~finite)[0])
+        violations += int(dr.count(excess > 1)[0])
+        max_rel = max(max_rel, float(dr.max(rel)[0]))
+        sum_sq += float(dr.sum(mi.Float64(rel) * mi.Float64(rel))[0])
         count += n
-        i = int(np.argmax(excess))
-        if excess[i] > worst_excess:
-            worst_excess = excess[i]
-            worst = {"wi_theta_deg": float(np.degrees(np.arccos(np.clip(wi[i, 2], -1, 1)))),
-                     "wi_phi_deg": float(np.degrees(np.arctan2(wi[i, 1], wi[i, 0]))),
-                     "wo_theta_deg": float(np.degrees(np.arccos(np.clip(wo[i, 2], -1, 1)))),
-                     "wo_phi_deg": float(np.degrees(np.arctan2(wo[i, 1], wo[i, 0]))),
-                     "f_wi_wo": float(a[:, i].max()), "f_wo_wi": float(b[:, i].max()),
-                     "rel_error": float(rel[i]), "allowed_ratio": float(excess[i])}
+        i = int(dr.argmax(excess)[0])
+        if float(excess[i]) > worst_excess:
+            worst_excess = float(excess[i])
+            vi = [float(x[i]) for x in (wi.x, wi.y, wi.z)]
+            vo = [float(x[i]) for x in (wo.x, wo.y, wo.z)]
+            worst = {"wi_theta_deg": float(np.degrees(np.arccos(np.clip(vi[2], -1, 1)))),
+                     "wi_phi_deg": float(np.degrees(np.arctan2(vi[1], vi[0]))),
+                     "wo_theta_deg": float(np.degrees(np.arccos(np.clip(vo[2], -1, 1)))),
+                     "wo_phi_deg": float(np.degrees(np.arctan2(vo[1], vo[0]))),
+                     "f_wi_wo": max(float(x[i]) for x in a),
+                     "f_wo_wi": max(float(x[i]) for x in r),
+                     "rel_error": float(rel[i]), "allowed_ratio": worst_excess}
     rms = (sum_sq / max(count, 1)) ** 0.5
     passed = violations == 0
     summary = f"max rel. asymmetry {max_rel:.2e}, {violations} of {count} pairs beyond float32"
@@ -118,9 +142,9 @@ def reciprocity(bsdf, pairs=1_000_000, seed=0, batch=250_000):
     return CheckResult(
         "reciprocity", passed, summary,
         threshold={"perturbation_rad": PERTURBATION, "safety": SAFETY,
-                   "relative_floor": RELATIVE_FLOOR,
+                   "relative_floor": RELATIVE_FLOOR, "cosine_ulps": COSINE_ULPS,
                    "why": "per pair: asymmetry <= safety * (largest f change of two random "
-                          "rotations of both directions by 64 float32 ulp) + relative_floor * f; the floor is about "
-                          "100 float32 roundings"},
+                          "rotations of both directions by 64 float32 ulp) + (relative_floor + "
+                          "cosine_ulps * eps / min(cos_i, cos_o)) * f, eps = 2^-24"},
         figures={"max_rel_error": max_rel, "rms_rel_error": rms, "violations": violations,
                  "pairs": count, "non_finite_pairs": non_finite, "worst_pair": worst})

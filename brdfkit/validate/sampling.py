@@ -55,23 +55,33 @@ class _ChiSquareDomain:
         return 2
 
     def map_forward(self, p):
-        w = self.lobe.forward(np.array(p, dtype=np.float64).T)
-        return query.directions(w)
+        return mi.Vector3f(self.lobe.forward(mi.Vector2d(p)))
 
     def map_backward(self, w):
-        p = self.lobe.backward(np.array(w, dtype=np.float64).T).astype(np.float32)
-        return mi.Vector2f(p[:, 0], p[:, 1])
+        return mi.Vector2f(self.lobe.backward(mi.Vector3d(w)))
+
+
+def _incident_jit(theta, n):
+    t = np.radians(theta)
+    wi = mi.Vector3f(dr.opaque(mi.Float, np.sin(t)), 0.0, dr.opaque(mi.Float, np.cos(t)))
+    return dr.zeros(mi.Vector3f, n) + wi
+
+
+def _live(weight, pdf):
+    return (query.channel_max(dr.abs(weight)) > 0) & (pdf > 0) & dr.isfinite(pdf)
 
 
 def fit_domain(bsdf, theta, gen, probes=1 << 16):
     """The LobeDomain centred where the sampled pdf peaks at incidence ``theta``."""
-    wi = np.repeat(query.incident([theta]), probes, axis=0)
-    s = query.sample(bsdf, wi, gen.random(probes), gen.random((probes, 2)))
-    ok = np.isfinite(s["pdf"]) & (np.abs(s["weight"]).max(axis=0) > 0)
-    if not ok.any():
+    seed = int(gen.integers(1 << 31))
+    u1, u2x, u2y = query.uniforms(probes, 3, seed, stream=2)
+    bs, weight = query.sample_jit(bsdf, _incident_jit(theta, probes), u1,
+                                  mi.Point2f(u2x, u2y))
+    pdf = dr.select(_live(weight, bs.pdf), bs.pdf, 0.0)
+    best = int(dr.argmax(pdf)[0])
+    if not float(pdf[best]) > 0:
         return domain.LobeDomain()
-    pdf = np.where(ok, s["pdf"], 0)
-    center = s["wo"][int(np.argmax(pdf))]
+    center = np.array([float(bs.wo.x[best]), float(bs.wo.y[best]), float(bs.wo.z[best])])
     pts = domain.probe_points(center)
     wi = np.repeat(query.incident([theta]), len(pts) + 1, axis=0)
     _, probed = query.eval_pdf(bsdf, wi, np.vstack([center, pts]))
@@ -82,12 +92,12 @@ def chi_square(bsdf, theta, lobe, samples, res, ires, seed, alpha=0.01):
     """p-value of the chi-square test at incidence ``theta`` (and the test object)."""
     dom = _ChiSquareDomain(lobe)
     ctx = mi.BSDFContext()
-    wi = query.incident([theta])[0]
 
     def sample_func(u):
-        si = query.interaction(mi.Vector3f(*[dr.full(mi.Float, float(c), dr.width(u))
-                                             for c in wi]))
-        bs, weight = bsdf.sample(ctx, si, u[0], mi.Point2f(u[1], u[2]))
+        si = query.interaction(_incident_jit(theta, dr.width(u)))
+        with query.timed(dr.width(u)):
+            bs, weight = bsdf.sample(ctx, si, u[0], mi.Point2f(u[1], u[2]))
+            dr.eval(bs.wo, weight)
         dead = dr.all(weight == 0)
         # A zero-weight sample is no sample: its direction may be anything (Mitsuba's
         # samplers return NaN there), so park it at the normal with weight 0.
@@ -98,12 +108,13 @@ def chi_square(bsdf, theta, lobe, samples, res, ires, seed, alpha=0.01):
 
     def pdf_func(wo):
         n = dr.width(wo)
-        si = query.interaction(mi.Vector3f(*[dr.full(mi.Float, float(c), n) for c in wi]))
-        pdf = np.array(bsdf.pdf(ctx, si, wo), dtype=np.float64)
+        si = query.interaction(_incident_jit(theta, n))
+        with query.timed(n):
+            pdf = bsdf.pdf(ctx, si, wo)
+            dr.eval(pdf)
         if reflection_only:     # see the module docstring: valid samples only
-            pdf = np.where(np.array(wo.z) > 0, pdf, 0.0)
-        jac = lobe.jacobian(lobe.backward(np.array(wo, dtype=np.float64).T))
-        return mi.Float((pdf * jac).astype(np.float32))
+            pdf = dr.select(wo.z > 0, pdf, 0.0)
+        return pdf * mi.Float(lobe.jacobian(lobe.backward(mi.Vector3d(wo))))
 
     test = ChiSquareTest(domain=dom, sample_func=sample_func, pdf_func=pdf_func,
                          sample_dim=3, sample_count=samples, res=res, ires=ires, seed=seed)
@@ -114,21 +125,23 @@ def chi_square(bsdf, theta, lobe, samples, res, ires, seed, alpha=0.01):
 
 def consistency(bsdf, theta, gen, count=1 << 16):
     """Fractions of samples whose pdf, and whose weight, disagree with pdf() and eval()."""
-    wi = np.repeat(query.incident([theta]), count, axis=0)
-    s = query.sample(bsdf, wi, gen.random(count), gen.random((count, 2)))
-    value, pdf = query.eval_pdf(bsdf, wi, s["wo"])
-    live = (np.abs(s["weight"]).max(axis=0) > 0) & (s["pdf"] > 0)
-    n = max(int(live.sum()), 1)
+    seed = int(gen.integers(1 << 31))
+    wi = _incident_jit(theta, count)
+    u1, u2x, u2y = query.uniforms(count, 3, seed, stream=3)
+    bs, weight = query.sample_jit(bsdf, wi, u1, mi.Point2f(u2x, u2y))
+    value, pdf = query.eval_pdf_jit(bsdf, wi, bs.wo)
+    live = _live(weight, bs.pdf)
+    n = max(int(dr.count(live)[0]), 1)
 
     def mismatch(a, b):
-        scale = np.maximum(np.abs(a), np.abs(b))
-        bad = ~(np.abs(a - b) <= REL_TOL * scale + 1e-30)
-        return bad if bad.ndim == 1 else bad.any(axis=0)
+        return ~(dr.abs(a - b) <= REL_TOL * dr.maximum(dr.abs(a), dr.abs(b)) + 1e-30)
 
-    expected_weight = value / np.where(s["pdf"] > 0, s["pdf"], 1)
-    pdf_bad = mismatch(s["pdf"], pdf) & live
-    weight_bad = mismatch(s["weight"], expected_weight) & live
-    return float(pdf_bad.sum() / n), float(weight_bad.sum() / n)
+    safe_pdf = dr.select(bs.pdf > 0, bs.pdf, 1.0)
+    weight_bad = mi.Bool(False)
+    for c in range(len(weight)):
+        weight_bad |= mismatch(weight[c], value[c] / safe_pdf)
+    pdf_bad = mismatch(bs.pdf, pdf) & live
+    return (float(dr.count(pdf_bad)[0]) / n, float(dr.count(weight_bad & live)[0]) / n)
 
 
 def sampling(bsdf, angles=DEFAULT_ANGLES, samples=1_000_000, res=101, ires=12, seed=0,

@@ -1,0 +1,87 @@
+"""Speed of a default ``brdfkit check`` of one material, and its BSDF evaluation rate
+against a bare vectorised ``eval`` loop measured in the same run.
+
+* whole check: wall time of ``check_material`` (all four checks, default settings),
+  after one warm-up check so that Dr.Jit's kernel cache is warm; median of ``--runs``.
+* evaluation rate inside the check: BSDF queries (eval, pdf or sample of one
+  direction each) divided by the wall time of the whole check, and divided by the
+  time spent in the query calls alone (numpy conversion included).
+* bare loop: ``bsdf.eval`` on 2^20 random direction pairs already in Dr.Jit arrays,
+  evaluated and read back to numpy, median of 7.
+
+Targets: a whole check under 5 s on a 2-core machine; the validator's evaluation
+rate within 2x of the bare loop.  The rate compared is the one inside the check's
+BSDF calls (how fast the check evaluates); the rate over the whole check's wall
+time is printed too, and is lower by the check's own work (chi-square histograms
+and pdf tabulation, domain maps, reductions).
+
+Usage: python benchmarks/check_speed.py [MATERIAL] [--runs N]
+"""
+
+import argparse
+import statistics
+import sys
+import time
+
+import numpy as np
+
+import brdfkit
+from brdfkit.check import check_material
+from brdfkit.materials import resolve
+
+
+def bare_rate(bsdf, n=1 << 20, repeats=7):
+    import drjit as dr
+    import mitsuba as mi
+    from brdfkit.validate import query
+    gen = np.random.default_rng(0)
+    wi = query.spherical(np.arccos(gen.random(n)), 2 * np.pi * gen.random(n))
+    wo = query.spherical(np.arccos(gen.random(n)), 2 * np.pi * gen.random(n))
+    si, wo_ = query.interaction(wi), query.directions(wo)
+    dr.eval(si, wo_)
+    ctx = mi.BSDFContext()
+    times = []
+    for _ in range(repeats + 1):
+        t0 = time.perf_counter()
+        np.array(bsdf.eval(ctx, si, wo_))
+        times.append(time.perf_counter() - t0)
+    return n / statistics.median(times[1:])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("material", nargs="?", default="phong-normalized")
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--variant", default="llvm_ad_rgb")
+    args = ap.parse_args(argv)
+    brdfkit.set_variant(args.variant)
+    from brdfkit.validate import query
+    mat = resolve(args.material)
+    check_material(mat)                         # warm the kernel cache
+    walls, rates_wall, rates_query = [], [], []
+    for _ in range(args.runs):
+        query.reset_stats()
+        t0 = time.perf_counter()
+        rec = check_material(mat)
+        wall = time.perf_counter() - t0
+        walls.append(wall)
+        rates_wall.append(query.STATS["queries"] / wall)
+        rates_query.append(query.STATS["queries"] / query.STATS["seconds"])
+    bare = bare_rate(mat.load())
+    wall, rw, rq = (statistics.median(x) for x in (walls, rates_wall, rates_query))
+    print(f"material {args.material}, variant {args.variant}, {args.runs} runs (median), "
+          f"passed={rec['passed']}")
+    print(f"  whole check            {wall:6.2f} s   (target < 5 s: "
+          f"{'met' if wall < 5 else 'MISSED'})")
+    print(f"  queries per check      {query.STATS['queries'] / 1e6:6.1f} M")
+    print(f"  rate over the check    {rw / 1e6:6.2f} M/s")
+    print(f"  rate inside queries    {rq / 1e6:6.2f} M/s")
+    print(f"  bare eval loop         {bare / 1e6:6.2f} M/s")
+    print(f"  bare / inside ratio    {bare / rq:6.2f}   (target <= 2: "
+          f"{'met' if bare / rq <= 2 else 'MISSED'})")
+    print(f"  bare / whole ratio     {bare / rw:6.2f}   (the check's own work included)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
