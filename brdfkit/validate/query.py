@@ -39,6 +39,7 @@ class timed:
         self.t0 = time.perf_counter()
 
     def __exit__(self, *exc):
+        dr.sync_thread()        # kernels run asynchronously: wait for them
         STATS["queries"] += self.count
         STATS["seconds"] += time.perf_counter() - self.t0
         return False
