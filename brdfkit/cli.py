@@ -14,6 +14,7 @@ import argparse
 import json
 import os
 import sys
+import time
 
 from .errors import BrdfkitError
 from .variant import DEFAULT_VARIANT, SUPPORTED_VARIANTS
@@ -115,6 +116,27 @@ def cmd_render(args):
     return 0
 
 
+def cmd_report(args):
+    from .report import load_spec, run_report
+    from .report.html import write_html
+    if args.html_only:
+        if not os.path.isfile(os.path.join(args.html_only, "results.json")):
+            raise UsageError(f"--html-only {args.html_only}: no results.json there")
+        print(f"wrote {write_html(args.html_only)}")
+        return 0
+    spec = load_spec(args.spec)
+    out = args.out or os.path.join("reports", spec["name"])
+    t0 = time.perf_counter()
+    doc = run_report(spec, out=out, executor=args.executor, scheduler=args.scheduler,
+                     workers=args.workers)
+    jobs = doc["run"]["jobs"]
+    fails = sum(1 for r in doc["summary"] if r["result"] != "pass")
+    print(f"{jobs['total']} jobs ({jobs['computed']} computed, {jobs['cached']} cached, "
+          f"{jobs['failed']} failed); {fails} check results not passing")
+    print(f"report: {os.path.join(out, 'index.html')}  ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
 def _probability(text):
     try:
         value = float(text)
@@ -167,6 +189,20 @@ def build_parser():
                    help="spp of the reference (default max(1024, 16 x spp))")
     p.add_argument("materials", nargs="+", metavar="MATERIAL")
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("report", help="validate, render and study materials; write an HTML "
+                                      "report (the main job)")
+    p.add_argument("spec", nargs="?", metavar="SPEC.toml",
+                   help="report spec (default: the shipped default spec)")
+    p.add_argument("--out", help="output folder (default reports/<spec name>/)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask scheduler address, tcp://host:port (default: a LocalCluster)")
+    p.add_argument("--workers", type=_positive_int("--workers", 1, 256),
+                   help="worker processes (default: min(2, CPUs))")
+    p.add_argument("--html-only", metavar="DIR",
+                   help="re-render DIR/index.html from DIR/results.json without running jobs")
+    p.set_defaults(func=cmd_report)
     return parser
 
 
@@ -174,8 +210,8 @@ def main(argv=None):
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
-    except KeyboardInterrupt:
-        print("brdfkit: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print(f"brdfkit: interrupted{': ' + str(exc) if str(exc) else ''}", file=sys.stderr)
         return 130
     except BrdfkitError as exc:
         print(f"brdfkit: error: {exc}", file=sys.stderr)

@@ -27,6 +27,19 @@ CHECKS = {
 STATISTICAL_TESTS = {"energy": _energy.tests_in(), "sampling": _sampling.tests_in()}
 
 
+def significance_shares(checks, significance=0.01):
+    """The significance each statistical check gets so that together they have
+    ``significance`` (Šidák: 1 - (1 - a)^(tests in the check / all tests)).
+
+    >>> shares = significance_shares(["energy", "sampling", "finite"], 0.01)
+    >>> round(1 - (1 - shares["energy"]) * (1 - shares["sampling"]), 10)
+    0.01
+    """
+    total = sum(STATISTICAL_TESTS.get(c, 0) for c in checks)
+    return {c: 1 - (1 - significance) ** (STATISTICAL_TESTS[c] / total)
+            for c in checks if c in STATISTICAL_TESTS}
+
+
 def validate(bsdf, checks=tuple(CHECKS), seed=0, significance=0.01, options=None):
     """Run ``checks`` on ``bsdf``; returns ``{name: CheckResult}``.
 
@@ -48,17 +61,16 @@ def validate(bsdf, checks=tuple(CHECKS), seed=0, significance=0.01, options=None
     if not 0 < significance < 1:
         raise ParameterError("significance", significance, "a probability in (0, 1)")
     options = options or {}
-    total = sum(STATISTICAL_TESTS.get(c, 0) for c in checks)
+    shares = significance_shares(checks, significance)
     out = {}
     for name in checks:
         kwargs = dict(options.get(name, {}))
-        if name in STATISTICAL_TESTS:
-            share = STATISTICAL_TESTS[name] / max(total, 1)
-            kwargs.setdefault("significance", 1 - (1 - significance) ** share)
+        if name in shares:
+            kwargs.setdefault("significance", shares[name])
         if name != "finite":
             kwargs.setdefault("seed", seed)
         out[name] = CHECKS[name](bsdf, **kwargs)
     return out
 
 
-__all__ = ["CHECKS", "CheckResult", "validate", "sidak"]
+__all__ = ["CHECKS", "CheckResult", "validate", "significance_shares", "sidak"]

@@ -23,6 +23,8 @@ grazing, stays far below that); the check fails when more than
 ``ALLOWED_FRACTION`` of the samples with non-zero weight mismatch.
 """
 
+import re
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
@@ -171,7 +173,8 @@ def sampling(bsdf, angles=DEFAULT_ANGLES, samples=1_000_000, res=101, ires=12, s
         rows.append({"theta_deg": theta, "p_value": p, "domain": repr(lobe),
                      "chi2_failed_sanity": bool(test.fail),
                      "pdf_mismatch_fraction": pdf_bad, "weight_mismatch_fraction": weight_bad,
-                     "messages": test.messages.strip().splitlines()[-3:]})
+                     "messages": [re.sub(r" \(\d+\.\d+ ms\)", "", m)   # no timings
+                                  for m in test.messages.strip().splitlines()[-3:]]})
     chi_ok = all(r["p_value"] >= alpha for r in rows)
     pdf_ok = all(r["pdf_mismatch_fraction"] <= ALLOWED_FRACTION for r in rows)
     weight_ok = all(r["weight_mismatch_fraction"] <= ALLOWED_FRACTION for r in rows)

@@ -1,0 +1,175 @@
+"""Stage one of a report: ``results.json`` and CSV tables from the job results.
+
+Every path in ``results.json`` is relative to the report folder.  Fields that
+vary from run to run (timings, the date, cache counts) are the ``run`` block and
+the keys in :data:`VOLATILE`; everything else is identical for identical specs
+and seeds, whichever executor ran the jobs.
+"""
+
+import csv
+import datetime
+import io
+import os
+import platform
+import subprocess
+
+from ..io import atomic_write_json, atomic_write_text
+
+VOLATILE = {"seconds", "compile_seconds", "samples_per_second", "run"}
+
+
+def environment(spec):
+    from .. import libllvm
+    from ..doctor import versions
+    env = {"versions": versions(), "variant": spec["variant"], "seeds": spec["seeds"],
+           "libllvm": os.environ.get(libllvm.ENV_VAR) or _try(libllvm.find_libllvm),
+           "cpu": _cpu_name(), "cpu_vector_width": libllvm.cpu_vector_width(),
+           "platform": platform.platform(), "git_commit": _git_commit()}
+    return env
+
+
+def _try(fn):
+    try:
+        return fn()
+    except Exception as exc:
+        return f"unavailable ({exc})"
+
+
+def _cpu_name():
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _git_commit():
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                           text=True, timeout=10)
+        if r.returncode == 0:
+            dirty = subprocess.run(["git", "status", "--porcelain"], cwd=here,
+                                   capture_output=True, text=True, timeout=10).stdout.strip()
+            return r.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return "unknown"
+
+
+def _spec_json(spec):
+    out = {k: v for k, v in spec.items() if k not in ("materials", "render", "text")}
+    out["materials"] = [{"name": m.name, "bsdf": m.spec} for m in spec["materials"]]
+    r = dict(spec["render"])
+    r["reference"] = None if r["reference"] is None else {"name": r["reference"].name,
+                                                         "bsdf": r["reference"].spec}
+    out["render"] = r
+    return out
+
+
+def assemble(spec, job_list, results):
+    """The results document (without the ``run`` block)."""
+    by_kind = {}
+    for job in job_list:
+        by_kind.setdefault(job["kind"], []).append((job, results.get(job["hash"])))
+    materials = {m.name: {"name": m.name, "bsdf": m.spec, "checks": {}, "profile": None,
+                          "renders": {}} for m in spec["materials"]}
+    failures, summary = [], []
+    for job, res in (pair for pairs in by_kind.values() for pair in pairs):
+        if res is None:
+            continue
+        if res["status"] != "ok":
+            failures.append({"label": job["label"], "kind": job["kind"], "hash": job["hash"],
+                             "error": res["error"], "traceback": res["traceback"]})
+    for job, res in by_kind.get("check", []):
+        p = job["params"]
+        entry = materials[p["material"]["name"]]["checks"].setdefault(p["check"], {})
+        if res is None:
+            entry[str(p["seed"])] = {"status": "not run"}
+        elif res["status"] != "ok":
+            entry[str(p["seed"])] = {"status": "failed", "error": res["error"]}
+        else:
+            entry[str(p["seed"])] = {"status": "ok", **res["data"]}
+        rec = entry[str(p["seed"])]
+        summary.append({"material": p["material"]["name"], "check": p["check"],
+                        "seed": p["seed"],
+                        "result": ("pass" if rec.get("passed") else "FAIL")
+                        if rec["status"] == "ok" else rec["status"],
+                        "key_figure": rec.get("summary", rec.get("error", ""))})
+    for job, res in by_kind.get("profile", []):
+        if res is not None and res["status"] == "ok":
+            materials[job["params"]["material"]["name"]]["profile"] = res["data"]
+    references = {}
+    for job, res in by_kind.get("reference", []):
+        scene = job["params"]["scene"]["scene"]
+        references[scene] = {"material": job["params"]["material"]["name"],
+                             "spp": job["params"]["spp"],
+                             "status": "not run" if res is None else res["status"],
+                             **(res["files"] if res is not None and res["status"] == "ok"
+                                else {})}
+    for job, res in by_kind.get("render", []):
+        p = job["params"]
+        scene = p["scene"]["scene"]
+        if res is None or res["status"] != "ok":
+            materials[p["material"]["name"]]["renders"][scene] = {
+                "status": "not run" if res is None else "failed",
+                "error": None if res is None else res["error"]}
+        else:
+            materials[p["material"]["name"]]["renders"][scene] = {
+                "status": "ok", **res["files"], **{k: v for k, v in res["data"].items()
+                                                   if k not in ("material", "scene")}}
+    studies = {job["params"]["study"]: (res["data"] if res and res["status"] == "ok" else
+                                        {"status": "not run" if res is None else "failed"})
+               for job, res in by_kind.get("study", [])}
+    order = {"FAIL": 0, "failed": 1, "not run": 2, "pass": 3}
+    summary.sort(key=lambda r: (order.get(r["result"], 4), r["material"], r["check"], r["seed"]))
+    return {"name": spec["name"], "spec": _spec_json(spec), "spec_text": spec["text"],
+            "environment": environment(spec), "summary": summary,
+            "materials": list(materials.values()), "references": references,
+            "studies": studies, "failures": failures}
+
+
+def _csv(rows, header):
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def write_csvs(doc, out):
+    atomic_write_text(os.path.join(out, "summary.csv"), _csv(
+        [(r["material"], r["check"], r["seed"], r["result"], r["key_figure"])
+         for r in doc["summary"]], ["material", "check", "seed", "result", "key_figure"]))
+    rows = []
+    for m in doc["materials"]:
+        for seed, rec in m["checks"].get("energy", {}).items():
+            for a in rec.get("albedo", []):
+                rows.append((m["name"], seed, a["theta_deg"], a["quadrature"], a["monte_carlo"],
+                             a["stderr"], a["quadrature_error"]))
+    atomic_write_text(os.path.join(out, "albedo.csv"), _csv(rows, [
+        "material", "seed", "theta_deg", "quadrature", "monte_carlo", "stderr",
+        "quadrature_error"]))
+    rows = []
+    keys = ("relmse", "rmse", "delta_e2000_mean", "delta_e2000_p95", "flip")
+    for m in doc["materials"]:
+        for scene, r in m["renders"].items():
+            if r["status"] == "ok":
+                met = r.get("metrics") or {}
+                rows.append((m["name"], scene, *[met.get(k) for k in keys], r["seconds"],
+                             r["compile_seconds"]))
+    atomic_write_text(os.path.join(out, "renders.csv"), _csv(
+        rows, ["material", "scene", *keys, "seconds", "compile_seconds"]))
+
+
+def write_results(spec, job_list, results, stats, out, wall, partial=False):
+    doc = assemble(spec, job_list, results)
+    doc["partial"] = partial
+    doc["run"] = {"created": datetime.datetime.now(datetime.timezone.utc).isoformat(
+        timespec="seconds"), "wall_seconds": wall, "jobs": stats}
+    atomic_write_json(os.path.join(out, "results.json"), doc)
+    write_csvs(doc, out)
+    return doc

@@ -1,0 +1,167 @@
+"""brdfkit report: end to end with both executors, resume, failures, the browser."""
+
+import json
+import os
+import shutil
+import subprocess
+
+import pytest
+
+from brdfkit.errors import ParameterError
+from brdfkit.report import load_spec, run_report
+from brdfkit.report.html import write_html
+from brdfkit.report.results import VOLATILE
+
+SMALL = """
+name = "small"
+materials = ["lambert", "phong-brdf", {name = "sharp", bsdf = {type = "phong", exponent = 500}}]
+scenes = ["point", "furnace"]
+checks = ["energy", "reciprocity", "sampling", "finite"]
+[render]
+spp = 4
+res = 24
+reference_spp = 32
+"""
+
+
+def strip(x):
+    """results.json without the fields that vary between runs (timings, dates)."""
+    if isinstance(x, dict):
+        return {k: strip(v) for k, v in x.items() if k not in VOLATILE}
+    if isinstance(x, list):
+        return [strip(v) for v in x]
+    return x
+
+
+def spec_file(tmp_path, text=SMALL, name="small.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+def load(out):
+    with open(os.path.join(out, "results.json")) as f:
+        return json.load(f)
+
+
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("local")
+    out = str(tmp / "out")
+    doc = run_report(load_spec(spec_file(tmp)), out=out, workers=2, progress=False)
+    return out, doc, spec_file(tmp)
+
+
+def test_end_to_end_local_writes_a_complete_report(local_run):
+    out, doc, _ = local_run
+    assert not doc["partial"] and not doc["failures"]
+    assert len(doc["summary"]) == 3 * 4
+    assert all(r["result"] == "pass" for r in doc["summary"])
+    for name in ("index.html", "results.json", "summary.csv", "albedo.csv", "renders.csv"):
+        assert os.path.getsize(os.path.join(out, name)) > 100
+    m = doc["materials"][0]
+    assert set(m["renders"]) == {"point", "furnace"}
+    for r in m["renders"].values():
+        assert not os.path.isabs(r["png"]) and os.path.exists(os.path.join(out, r["png"]))
+        assert r["metrics"]["relmse"] > 0
+    text = open(os.path.join(out, "index.html")).read()
+    assert "http://" not in text and "https://" not in text      # no network assets
+    assert 'src="/' not in text                                    # relative paths only
+
+
+def test_dask_executor_gives_identical_results(local_run, tmp_path):
+    out, _, spec_path = local_run
+    dask_out = str(tmp_path / "dask")
+    run_report(load_spec(spec_path), out=dask_out, executor="dask", workers=1,
+               dask_processes=False, progress=False)
+    assert strip(load(dask_out)) == strip(load(out))
+
+
+def test_rerun_recomputes_nothing_and_html_rerenders_from_results(local_run):
+    out, _, spec_path = local_run
+    again = run_report(load_spec(spec_path), out=out, workers=1, progress=False)
+    assert again["run"]["jobs"]["computed"] == 0
+    assert again["run"]["jobs"]["cached"] == again["run"]["jobs"]["total"]
+    html = open(os.path.join(out, "index.html")).read()
+    os.remove(os.path.join(out, "index.html"))
+    write_html(out)
+    assert open(os.path.join(out, "index.html")).read() == html
+
+
+def test_interrupted_run_resumes_to_the_same_results(local_run, tmp_path):
+    out_full, _, spec_path = local_run
+    out = str(tmp_path / "resumed")
+    spec = load_spec(spec_path)
+    with pytest.raises(KeyboardInterrupt):
+        run_report(spec, out=out, workers=1, progress=False, interrupt_after=5)
+    partial = load(out)
+    assert partial["partial"] is True
+    assert "partial" in open(os.path.join(out, "index.html")).read()
+    finished = sum(os.path.exists(os.path.join(out, "jobs", d, "result.json"))
+                   for d in os.listdir(os.path.join(out, "jobs")))
+    assert finished >= 5
+    assert not [d for d in os.listdir(os.path.join(out, "jobs")) if d.startswith(".tmp")]
+    doc = run_report(spec, out=out, workers=1, progress=False)
+    jobs = doc["run"]["jobs"]
+    assert jobs["cached"] == finished and jobs["computed"] == jobs["total"] - finished
+    assert strip(load(out)) == strip(load(out_full))
+
+
+def test_a_failing_job_is_reported_and_the_others_complete(tmp_path):
+    text = SMALL.replace('"lambert",', '"lambert", {name = "bad", bsdf = {type = "phong", '
+                         'exponent = -1}},')
+    out = str(tmp_path / "out")
+    doc = run_report(load_spec(spec_file(tmp_path, text)), out=out, workers=2, progress=False)
+    failed = {f["label"] for f in doc["failures"]}
+    assert failed and all("bad" in label for label in failed)
+    assert any("exponent" in f["error"] for f in doc["failures"])
+    assert all(r["result"] == "pass" for r in doc["summary"] if r["material"] != "bad")
+    html = open(os.path.join(out, "index.html")).read()
+    assert "Failed jobs" in html and "Traceback" in html
+
+
+@pytest.mark.parametrize("text, key", [
+    ("materials = []", "materials"),
+    ('materials = ["lambert"]\ncolour = 1', "spec key"),
+    ('materials = ["lambert"]\n[render]\nspp = 0', "render.spp"),
+    ('materials = ["lambert"]\n[render]\nsamples = 3', "render.samples"),
+    ('materials = ["lambert"]\nchecks = ["beauty"]', "checks"),
+    ('materials = ["lambert"]\nscenes = ["moon"]', "--scene"),
+    ('materials = ["lambert"]\nseeds = [-1]', "seeds"),
+    ('materials = ["nope"]', "material"),
+    ('materials = [', "valid TOML"),
+])
+def test_bad_specs_name_the_key(tmp_path, text, key):
+    with pytest.raises(ParameterError, match=key.replace(".", r"\.")):
+        load_spec(spec_file(tmp_path, text))
+
+
+def test_the_default_spec_names_the_issue_materials_and_every_scene():
+    spec = load_spec()
+    names = [m.name for m in spec["materials"]]
+    for n in ("lambert", "phong-normalized", "phong-brdf", "phong-lighting", "diffuse",
+              "ggx-0.1", "ggx-0.3", "beckmann-0.1", "beckmann-0.3"):
+        assert n in names
+    assert spec["scenes"] == ["directional", "point", "spot", "ambient", "furnace"]
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium is not installed")
+def test_the_report_opens_in_a_real_browser(local_run, tmp_path):
+    out, _, _ = local_run
+    url = "file://" + os.path.abspath(os.path.join(out, "index.html"))
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars"]
+    dom = subprocess.run(["chromium", *flags, "--virtual-time-budget=10000", "--dump-dom", url],
+                         capture_output=True, text=True, timeout=120).stdout
+    import re
+    loaded = re.search(r'data-images-loaded="(\d+)/(\d+)"', dom)
+    assert loaded, dom[:500]
+    ok, total = map(int, loaded.groups())
+    assert total > 10 and ok == total
+    assert 'id="summary"' in dom and "<table" in dom
+    shot = tmp_path / "report.png"
+    subprocess.run(["chromium", *flags, "--window-size=1280,2000", f"--screenshot={shot}", url],
+                   capture_output=True, timeout=120)
+    assert shot.stat().st_size > 10_000
+    dest = os.environ.get("BRDFKIT_SCREENSHOT")
+    if dest:
+        shutil.copy(shot, dest)
