@@ -137,6 +137,72 @@ def cmd_report(args):
     return 0
 
 
+def cmd_study(args):
+    from . import set_variant
+    from .io import atomic_write_json
+    from .materials import resolve
+    from .studies import module
+    study = module(args.study)
+    out = args.out or os.path.join("reports", f"study-{args.study}")
+    if args.study == "convergence":
+        from .scenes import path_of
+        path_of(args.scene)
+        mats = [resolve(m) for m in args.materials]
+        set_variant(args.variant)
+        data = study.run(args.scene, mats, strategies=args.strategies, res=args.res,
+                         reference_spp=args.reference_spp, seed=args.seed)
+        lines = [f"{'material':<28}{'strategy':<10}{'slope':>7}{'relMSE@max':>12}"]
+        lines += [f"{s['material'][:27]:<28}{s['strategy']:<10}{s['slope']:>7.2f}"
+                  f"{s['relmse'][-1]:>12.3g}" for s in data["series"]]
+    elif args.study == "stability":
+        set_variant(args.variant)
+        data = study.run(variants=args.variants or (args.variant,), seed=args.seed)
+        bad = [p for p in data["points"] if p["state"] != "ok"]
+        lines = [f"{len(data['points'])} points, {len(bad)} marked"]
+        lines += [f"  {p['model']:<28} {p['parameter']}={p['value']:<8g} theta={p['theta_deg']:<5g}"
+                  f" {p['variant']:<16} {p['state']}" for p in bad]
+    elif args.study == "fit":
+        if not 0 < args.max_theta < 90:
+            raise UsageError(f"--max-theta must be in (0, 90) degrees, got {args.max_theta}")
+        refs = [resolve(m) for m in args.references]
+        set_variant(args.variant)
+        data = study.run(refs, max_theta=args.max_theta, fit_kd=args.fit_kd, seed=args.seed)
+        lines = [f"{'reference':<28}{'alpha':>7}{'n':>9}{'(a^-2-1)/2':>12}{'ks':>7}{'kd':>7}"]
+        lines += [f"{f['reference'][:27]:<28}{str(f['alpha']):>7}{f['exponent']:>9.1f}"
+                  f"{(f['walter_mirror_exponent'] or float('nan')):>12.1f}"
+                  f"{f['specular_reflectance']:>7.3f}{f['diffuse_reflectance']:>7.3f}"
+                  for f in data["fits"]]
+    else:
+        from .scenes import path_of
+        path_of(args.scene)
+        ref = resolve(args.reference)
+        set_variant(args.variant)
+        data = study.run(args.scene, ref, args.tolerance, seed=args.seed)
+        lines = [f"{'candidate':<28}{'mean dE2000':>12}{'ms':>8}"]
+        lines += [f"{r['model'][:27]:<28}{r['error']:>12.2f}{r['seconds'] * 1e3:>8.1f}"
+                  for r in data["candidates"]]
+        rec = data["recommended"]
+        lines.append(f"recommended: {rec['model'] if rec else 'none within the tolerance'}")
+    data["files"] = study.figures(data, out)
+    if args.json:
+        atomic_write_json(args.json, data)
+    print("\n".join(lines))
+    print(f"\nfigures in {out}/" + (f"; JSON in {args.json}" if args.json else ""))
+    return 0
+
+
+def _nonneg_float(name):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}")
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {v}")
+        return v
+    return parse
+
+
 def _probability(text):
     try:
         value = float(text)
@@ -203,6 +269,38 @@ def build_parser():
     p.add_argument("--html-only", metavar="DIR",
                    help="re-render DIR/index.html from DIR/results.json without running jobs")
     p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("study", help="studies: convergence, stability, fit, select")
+    studies = p.add_subparsers(dest="study", required=True, parser_class=_Parser)
+    common = _Parser(add_help=False)
+    _add_variant(common)
+    common.add_argument("--seed", type=_positive_int("--seed", 0), default=0)
+    common.add_argument("--out", help="folder for the figures (default reports/study-NAME)")
+    common.add_argument("--json", metavar="PATH", help="write the study's data as JSON")
+    q = studies.add_parser("convergence", parents=[common],
+                           help="error against spp and time per material and strategy")
+    q.add_argument("--scene", required=True)
+    q.add_argument("--strategies", nargs="+", metavar="S",
+                   help="lobe cosine uniform emitter bsdf mis (default: all that apply)")
+    q.add_argument("--res", type=_positive_int("--res", 4, 4096), default=64)
+    q.add_argument("--reference-spp", type=_positive_int("--reference-spp", 1, 1 << 20),
+                   default=4096)
+    q.add_argument("materials", nargs="+", metavar="MATERIAL")
+    q = studies.add_parser("stability", parents=[common],
+                           help="where models and strategies fail, over parameters and angles")
+    q.add_argument("--variants", nargs="+", choices=SUPPORTED_VARIANTS, metavar="V")
+    q = studies.add_parser("fit", parents=[common],
+                           help="fit normalised Phong to microfacet references")
+    q.add_argument("--max-theta", type=float, default=60.0, metavar="DEG")
+    q.add_argument("--fit-kd", action="store_true", help="fit kd too (kd + ks <= 1)")
+    q.add_argument("references", nargs="+", metavar="REFERENCE")
+    q = studies.add_parser("select", parents=[common],
+                           help="the cheapest model within a ΔE2000 tolerance in a scene")
+    q.add_argument("--scene", required=True)
+    q.add_argument("--tolerance", type=_nonneg_float("--tolerance"), required=True)
+    q.add_argument("reference", metavar="REFERENCE")
+    for q in (p,):
+        q.set_defaults(func=cmd_study)
     return parser
 
 

@@ -80,7 +80,8 @@ def _compile_ms(history):
     return total
 
 
-def render(scene, material, spp=64, res=128, seed=0, progress=True, **scene_params):
+def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=None,
+           **scene_params):
     """Render ``material`` in ``scene``; returns a :class:`RenderResult`.
 
     Parameters
@@ -93,6 +94,9 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, **scene_para
     seed : int
     progress : bool
         Show a progress bar (stderr) when the render will take over a second.
+    integrator : dict, optional
+        A ``mi.load_dict`` integrator replacing the scene's (e.g. ``{"type": "direct",
+        "emitter_samples": 1, "bsdf_samples": 0}``).
     scene_params
         Overrides of the scene's ``<default>`` parameters (e.g. light_position).
     """
@@ -102,13 +106,15 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, **scene_para
     per_pass = pass_size(spp, res)
     passes = spp // per_pass
     loaded = scenes.load(scene, material, spp=per_pass, res=res, **scene_params)
+    integ = mi.load_dict(integrator) if integrator is not None else None
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     dr.kernel_history()
     accum, wall, compile_ms, bar = None, 0.0, 0.0, None
     try:
         for k in range(passes):
             t0 = time.perf_counter()
-            img = mi.render(loaded, seed=(int(seed) * 7919 + k) & 0xFFFFFFFF, spp=per_pass)
+            img = mi.render(loaded, seed=(int(seed) * 7919 + k) & 0xFFFFFFFF, spp=per_pass,
+                            integrator=integ)
             img = np.array(img, dtype=np.float64)
             wall += time.perf_counter() - t0
             compile_ms += _compile_ms(dr.kernel_history())

@@ -75,7 +75,7 @@ class Phong(mi.BSDF):
         self.m_exponent = opaque_float(check_exponent("phong", n))
         if self.m_form == "normalized":
             sums = [a + b for a, b in zip(kd_range[1], ks_range[1])]
-            if max(sums) > 1:
+            if max(sums) > 1 + 1e-6:           # float32 rounding of kd + ks = 1 is fine
                 mi.Log(mi.LogLevel.Warn,
                        f"phong: diffuse_reflectance + specular_reflectance reaches "
                        f"{max(sums):.3g} > 1 in some channel: the normalized form then "

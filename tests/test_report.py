@@ -17,6 +17,7 @@ name = "small"
 materials = ["lambert", "phong-brdf", {name = "sharp", bsdf = {type = "phong", exponent = 500}}]
 scenes = ["point", "furnace"]
 checks = ["energy", "reciprocity", "sampling", "finite"]
+studies = []
 [render]
 spp = 4
 res = 24

@@ -37,7 +37,12 @@ class LocalExecutor:
         return cf.wait(futures, return_when=cf.FIRST_COMPLETED)
 
     def close(self, cancel=False):
-        self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        """Shut down; ``cancel`` drops queued jobs and ends running ones at once, so that
+        no job writes after the (partial) report is written."""
+        if cancel:
+            for proc in list(getattr(self.pool, "_processes", {}).values()):
+                proc.terminate()
+        self.pool.shutdown(wait=True, cancel_futures=cancel)
 
 
 class DaskExecutor:

@@ -121,7 +121,8 @@ def assemble(spec, job_list, results):
             materials[p["material"]["name"]]["renders"][scene] = {
                 "status": "ok", **res["files"], **{k: v for k, v in res["data"].items()
                                                    if k not in ("material", "scene")}}
-    studies = {job["params"]["study"]: (res["data"] if res and res["status"] == "ok" else
+    studies = {job["params"]["study"]: ({**res["data"], "files": res["files"]}
+                                        if res and res["status"] == "ok" else
                                         {"status": "not run" if res is None else "failed"})
                for job, res in by_kind.get("study", [])}
     order = {"FAIL": 0, "failed": 1, "not run": 2, "pass": 3}

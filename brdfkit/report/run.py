@@ -91,6 +91,16 @@ class Interrupted(KeyboardInterrupt):
         self.results, self.stats = results, stats
 
 
+def _remove_temporaries(out):
+    """Remove what jobs killed mid-way left (their temporary folders)."""
+    import shutil
+    jobs_dir = os.path.join(out, "jobs")
+    if os.path.isdir(jobs_dir):
+        for name in os.listdir(jobs_dir):
+            if name.startswith(".tmp-"):
+                shutil.rmtree(os.path.join(jobs_dir, name), ignore_errors=True)
+
+
 def run_report(spec, out=None, executor="local", scheduler=None, workers=None, progress=True,
                interrupt_after=None, dask_processes=True):
     """Run the report for a checked spec (:func:`~brdfkit.report.load_spec`).
@@ -104,6 +114,7 @@ def run_report(spec, out=None, executor="local", scheduler=None, workers=None, p
     from .html import write_html
     out = out or default_out(spec)
     os.makedirs(out, exist_ok=True)
+    _remove_temporaries(out)
     t0 = time.perf_counter()
     job_list = _jobs.plan(spec)
     kwargs = {"processes": dask_processes} if executor == "dask" else {}
@@ -117,6 +128,7 @@ def run_report(spec, out=None, executor="local", scheduler=None, workers=None, p
         if interrupted is None:
             ex.close()
     stats["executor"] = ex.name
+    _remove_temporaries(out)
     doc = write_results(spec, job_list, results, stats, out, time.perf_counter() - t0,
                         partial=interrupted is not None)
     write_html(out)

@@ -1,0 +1,225 @@
+"""Empirical against physical: normalised Phong fitted to a reference BSDF.
+
+The fit minimises, over exponent n, ks (and optionally kd), the cos-weighted L2
+distance between the two models' f cos(theta_o)::
+
+    L = sum_i cos(theta_i) sum_o v_o (g_phong(wi, wo) - g_ref(wi, wo))^2
+
+for ``incidences`` angles theta_i from 0 to ``max_theta`` and fixed outgoing
+directions drawn half uniformly, half from the reference's own sampler, with
+v_o = 1 / (N q(wo)), q the mixture density: a deterministic Monte Carlo estimate
+of the integral over all outgoing directions, smooth in the parameters.  The
+gradient comes from Dr.Jit's AD through the plugin (``mi.traverse``); the outer
+loop is scipy's L-BFGS-B on (log n, s, t) with ks = s t and kd = s (1 - t), s and t
+in [0, 1], so that the fit stays energy-conserving (kd + ks <= 1).  The residual against
+theta_i, up to 89 degrees, is the relative L2 error at each incident angle: where
+it grows, Phong's mirror-centred lobe stops following the microfacet lobe (which
+moves off-specular and stretches toward grazing).
+
+Exponent-roughness correspondence.  Walter et al. (2007) give alpha =
+sqrt(2/(n_h + 2)) for a Blinn-Phong lobe cos^n_h(theta_h) about the half vector.
+For a lobe about the mirror direction at normal incidence the deviation phi of
+wo from the mirror direction is 2 theta_h to first order, so cos^n(phi) ~
+exp(-n phi^2/2) = exp(-2 n theta_h^2) ~ cos^(4n)(theta_h): n_h = 4 n, hence
+
+    alpha = sqrt(2 / (4 n + 2)) = 1 / sqrt(2 n + 1),    n = (alpha^-2 - 1) / 2.
+
+This holds near normal incidence and for small alpha; the study reports it next to
+the fitted exponents.
+"""
+
+import os
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from ..materials import Material
+from ..validate import query
+
+
+def walter_mirror_exponent(alpha):
+    """Phong (mirror-lobe) exponent corresponding to microfacet roughness ``alpha``.
+
+    >>> round(walter_mirror_exponent(0.1), 3)
+    49.5
+    """
+    return (alpha ** -2 - 1) / 2
+
+
+def _directions(reference, thetas, n_out, seed):
+    """Fixed (wi, wo, v) sets: wo half uniform, half from the reference's sampler."""
+    gen = np.random.default_rng(seed)
+    wis, wos, vs, ws = [], [], [], []
+    for theta in thetas:
+        wi = np.repeat(query.incident([theta]), n_out, axis=0)
+        half = n_out // 2
+        z = gen.random(half)
+        uni = query.spherical(np.arccos(z), 2 * np.pi * gen.random(half))
+        s = query.sample(reference, wi[:n_out - half], gen.random(n_out - half),
+                         gen.random((n_out - half, 2)))
+        wo = np.concatenate([uni, s["wo"]])
+        wo[~np.isfinite(wo).all(axis=1)] = [0.0, 0.0, 1.0]
+        _, pdf = query.eval_pdf(reference, wi, wo)
+        q = 0.5 / (2 * np.pi) + 0.5 * pdf
+        wis.append(wi)
+        wos.append(wo)
+        vs.append(np.where(wo[:, 2] > 0, 1.0 / (n_out * q), 0.0))
+        ws.append(np.full(n_out, np.cos(np.radians(theta))))
+    return (np.concatenate(wis), np.concatenate(wos), np.concatenate(vs), np.concatenate(ws))
+
+
+def _phong(kd, ks, n):
+    return mi.load_dict({"type": "phong", "form": "normalized", "exponent": float(n),
+                         "diffuse_reflectance": float(kd), "specular_reflectance": float(ks)})
+
+
+def residual_curve(reference, fitted, thetas, n_out=4096, seed=1):
+    """Relative L2 error of the fit's f cos(theta_o) at each incident angle."""
+    out = []
+    for theta in thetas:
+        wi, wo, v, _ = _directions(reference, [theta], n_out, seed)
+        g_r = query.evaluate(reference, wi, wo).mean(axis=0)
+        g_p = query.evaluate(fitted, wi, wo).mean(axis=0)
+        den = np.sqrt(np.sum(v * g_r ** 2))
+        out.append(float(np.sqrt(np.sum(v * (g_p - g_r) ** 2)) / den) if den > 0 else 0.0)
+    return out
+
+
+def fit_one(reference_material, max_theta=60.0, fit_kd=False, incidences=8, n_out=4096,
+            seed=0):
+    """Fit normalised Phong to one reference; returns the fit record."""
+    from scipy.optimize import minimize
+    ref = reference_material.load()
+    thetas = np.linspace(0, max_theta, incidences)
+    wi, wo, v, w = _directions(ref, thetas, n_out, seed)
+    g_ref = query.evaluate(ref, wi, wo).mean(axis=0)
+    si, wo_ = query.interaction(wi), query.directions(wo)
+    weight = mi.Float((v * w).astype(np.float32))
+    target = mi.Float(g_ref.astype(np.float32))
+    alpha = reference_material.spec.get("alpha")
+    n0 = np.clip(walter_mirror_exponent(alpha), 1, 1e4) if alpha else 30.0
+    phong = _phong(0.0, 0.5, n0)
+    params = mi.traverse(phong)
+    keys = ["exponent", "specular_reflectance.value"] + (["diffuse_reflectance.value"]
+                                                         if fit_kd else [])
+    ctx = mi.BSDFContext()
+    scale = float(np.sum(v * w * g_ref ** 2)) or 1.0
+
+    def unpack(x):
+        """(n, ks, kd) from x = (log n, s[, t]): ks = s t, kd = s (1 - t), so kd + ks <= 1."""
+        t = x[2] if fit_kd else 1.0
+        return np.exp(x[0]), x[1] * t, x[1] * (1 - t)
+
+    def loss_and_grad(x):
+        n, ks, kd = unpack(x)
+        for k, val in zip(keys, (n, ks, kd)):
+            params[k] = mi.Float(float(val))
+            dr.enable_grad(params[k])
+        params.update()
+        g = phong.eval(ctx, si, wo_)
+        diff = (g[0] + g[1] + g[2]) / 3 - target
+        loss = dr.sum(weight * diff * diff) / scale
+        dr.backward(loss)
+        d = [float(dr.grad(params[k])[0]) for k in keys] + [0.0]
+        grad = [d[0] * n]                                        # d/d log n
+        if fit_kd:
+            grad += [d[1] * x[2] + d[2] * (1 - x[2]), (d[1] - d[2]) * x[1]]
+        else:
+            grad += [d[1]]
+        return float(loss[0]), np.array(grad)
+
+    x0 = [np.log(n0), 0.5] + ([0.5] if fit_kd else [])
+    bounds = [(0.0, np.log(1e5)), (0.0, 1.0)] + ([(0.0, 1.0)] if fit_kd else [])
+    res = minimize(loss_and_grad, x0, jac=True, method="L-BFGS-B", bounds=bounds,
+                   options={"maxiter": 200})
+    n, ks, kd = (float(v) for v in unpack(res.x))
+    fitted = _phong(kd, ks, n)
+    curve_t = list(np.linspace(0, 89, 18))
+    return {"reference": reference_material.name, "reference_bsdf": reference_material.spec,
+            "alpha": alpha, "exponent": n, "specular_reflectance": ks,
+            "diffuse_reflectance": kd, "error": float(res.fun),
+            "walter_mirror_exponent": walter_mirror_exponent(alpha) if alpha else None,
+            "iterations": int(res.nit), "converged": bool(res.success),
+            "residual": {"theta_deg": [float(t) for t in curve_t],
+                         "relative_l2": residual_curve(ref, fitted, curve_t)},
+            "max_theta": max_theta}
+
+
+def run(references, max_theta=60.0, fit_kd=False, seed=0):
+    """Fit every reference; returns ``{"fits": [...]}`` (see :func:`fit_one`)."""
+    return {"fits": [fit_one(r, max_theta, fit_kd, seed=seed) for r in references],
+            "max_theta": max_theta, "fit_kd": fit_kd}
+
+
+def fitted_material(fit):
+    return Material(f"phong fit to {fit['reference']}", {
+        "type": "phong", "form": "normalized", "exponent": fit["exponent"],
+        "specular_reflectance": fit["specular_reflectance"],
+        "diffuse_reflectance": fit["diffuse_reflectance"]})
+
+
+def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
+    from .. import plots
+    from ..render import render, srgb8
+    files = {}
+    fits = data["fits"]
+    with_alpha = [f for f in fits if f["alpha"]]
+    if with_alpha:
+        fig, ax = plots.plt.subplots(figsize=(3.6, 2.6))
+        a = np.array([f["alpha"] for f in with_alpha])
+        ax.loglog(a, [f["exponent"] for f in with_alpha], "o", label="fitted")
+        grid = np.geomspace(a.min() * 0.8, a.max() * 1.25, 50)
+        ax.loglog(grid, walter_mirror_exponent(grid), "-", lw=1,
+                  label="n = (α⁻² − 1)/2 (mirror lobe)")
+        ax.set_xlabel("reference α", fontsize=7)
+        ax.set_ylabel("Phong exponent", fontsize=7)
+        ax.legend(fontsize=6)
+        ax.tick_params(labelsize=6)
+        plots.save(fig, os.path.join(out, f"{prefix}-exponent-alpha.png"))
+        files["exponent_alpha"] = f"{prefix}-exponent-alpha.png"
+    fig, ax = plots.plt.subplots(figsize=(3.6, 2.6))
+    for f in fits:
+        ax.plot(f["residual"]["theta_deg"], f["residual"]["relative_l2"], "o-", ms=2.5,
+                label=f["reference"])
+    ax.axvline(data["max_theta"], color="0.5", ls="--", lw=0.8)
+    ax.set_xlabel("θi (degrees)", fontsize=7)
+    ax.set_ylabel("relative L2 residual", fontsize=7)
+    ax.legend(fontsize=6)
+    ax.tick_params(labelsize=6)
+    plots.save(fig, os.path.join(out, f"{prefix}-residual.png"))
+    files["residual"] = f"{prefix}-residual.png"
+    imgs, labels = [], []
+    from ..materials import resolve
+    for f in fits:
+        for m in (resolve(f["reference_bsdf"]), fitted_material(f)):
+            imgs.append(srgb8(render(scene, m, spp=spp, res=res, progress=False).image))
+            labels.append(m.name if m.name.startswith("phong fit") else f["reference"])
+    fig, _ = plots.panel(imgs, labels, cols=2)
+    plots.save(fig, os.path.join(out, f"{prefix}-renders.png"))
+    files["renders"] = f"{prefix}-renders.png"
+    return files
+
+
+def report(materials, out_dir, seed=0):
+    """Fits to the report's microfacet materials (the catalog's presets if it has none)."""
+    from ..materials import CATALOG, resolve
+    refs = [m for m in materials if m.spec.get("type") == "roughconductor"] or \
+        [resolve(n) for n, (spec, _) in CATALOG.items() if spec["type"] == "roughconductor"]
+    data = run(refs, seed=seed)
+    return data, figures(data, out_dir)
+
+
+def html(data, out):
+    from ..report.html import esc
+    rows = "".join(
+        f"<tr><td>{esc(f['reference'])}</td><td class='num'>{f['alpha']}</td>"
+        f"<td class='num'>{f['exponent']:.1f}</td><td class='num'>"
+        f"{(f['walter_mirror_exponent'] or float('nan')):.1f}</td><td class='num'>"
+        f"{f['specular_reflectance']:.3f}</td><td class='num'>{f['error']:.3g}</td></tr>"
+        for f in data["fits"])
+    figs = "".join(f'<figure><img src="{esc(p)}" alt="{esc(k)}"></figure>'
+                   for k, p in data.get("files", {}).items())
+    return (f"<h2 id='study-fit'>Study: Phong fitted to microfacet references</h2>"
+            f"<div class='figs'>{figs}</div><table><tr><th>reference</th><th>α</th>"
+            f"<th>fitted n</th><th>(α⁻²−1)/2</th><th>ks</th><th>loss</th></tr>{rows}</table>")
