@@ -6,7 +6,7 @@ Pairs, in the same scene (``directional``: a sphere under one light) and variant
 * ``lambert`` against ``diffuse`` (both reflectance 0.8);
 * ``phong`` (normalized, n = 40) against ``roughconductor`` (GGX, alpha = 0.2).
 
-Each pair is rendered alternately A B A B ..., ``--pairs`` times (default 7)
+Each pair is rendered alternately A B A B ..., ``--pairs`` times (default 9)
 after one warm-up render of each, whose kernel-compile time is reported on its
 own line.  Times exclude kernel compilation (see :mod:`brdfkit.render`).  The
 printed ratio is median(A) / median(B); the target is <= 1.05.
@@ -34,7 +34,7 @@ TARGET = 1.05
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--pairs", type=int, default=7)
+    ap.add_argument("--pairs", type=int, default=9)
     ap.add_argument("--spp", type=int, default=256)
     ap.add_argument("--res", type=int, default=256)
     ap.add_argument("--scene", default="directional")

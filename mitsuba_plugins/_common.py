@@ -123,3 +123,33 @@ def channel_mean(spectrum):
 def opaque_float(value):
     """A Float the JIT keeps as a variable, so changing it recompiles no kernel."""
     return dr.opaque(mi.Float, value) if dr.is_jit_v(mi.Float) else mi.Float(value)
+
+
+_BASES = {}
+
+
+def bsdf_base():
+    """The current variant's ``mi.BSDF`` with ``eval``, ``pdf`` and ``eval_pdf`` derived
+    from a plugin's one helper ``_eval_pdf(ctx, si, wo, active) -> (f cos, pdf)``, so
+    that hemisphere masking and component selection live in one place.  (nanobind
+    types take one base, so this is a per-variant base class, not a mixin.)"""
+    variant = mi.variant()
+    if variant not in _BASES:
+        class EvalPdfBSDF(mi.BSDF):
+            def eval(self, ctx, si, wo, active=True):
+                return self._eval_pdf(ctx, si, wo, active)[0]
+
+            def pdf(self, ctx, si, wo, active=True):
+                return self._eval_pdf(ctx, si, wo, active)[1]
+
+            def eval_pdf(self, ctx, si, wo, active=True):
+                return self._eval_pdf(ctx, si, wo, active)
+
+        _BASES[variant] = EvalPdfBSDF
+    return _BASES[variant]
+
+
+def sample_weight(value, pdf):
+    """value / pdf where pdf > 0, else 0 (the weight ``sample`` returns)."""
+    ok = pdf > 0
+    return dr.select(ok, value / dr.select(ok, pdf, 1.0), 0.0)

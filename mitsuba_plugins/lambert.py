@@ -23,18 +23,18 @@ J. H. Lambert, *Photometria*, 1760.  Mitsuba 3, ``src/bsdfs/diffuse.cpp``.
 import drjit as dr
 import mitsuba as mi
 
-from ._common import choice, get_reflectance
+from ._common import bsdf_base, choice, get_reflectance, sample_weight
 
 SAMPLINGS = ("cosine", "uniform")
 
 VARIANT = mi.variant()
 
 
-class Lambert(mi.BSDF):
+class Lambert(bsdf_base()):
     """Lambertian BSDF with a textured ``reflectance``; see the module docstring."""
 
     def __init__(self, props):
-        mi.BSDF.__init__(self, props)
+        super().__init__(props)
         self.m_reflectance, _ = get_reflectance(props, "lambert", "reflectance", 0.5)
         self.m_sampling = choice(props, "lambert", "sampling", SAMPLINGS, "cosine")
         self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
@@ -61,16 +61,7 @@ class Lambert(mi.BSDF):
         bs.eta = 1.0
         bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
         bs.sampled_component = mi.UInt32(0)
-        return bs, dr.select(bs.pdf > 0, value / dr.select(bs.pdf > 0, bs.pdf, 1.0), 0.0)
-
-    def eval(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)[0]
-
-    def pdf(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)[1]
-
-    def eval_pdf(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)
+        return bs, sample_weight(value, bs.pdf)
 
     def eval_diffuse_reflectance(self, si, active=True):
         return self.m_reflectance.eval(si, active)

@@ -53,8 +53,8 @@ W. Jakob, Mitsuba 0.6 ``src/bsdfs/phong.cpp``.
 import drjit as dr
 import mitsuba as mi
 
-from ._common import (channel_mean, check_exponent, choice, cos_power, get_reflectance,
-                      opaque_float)
+from ._common import (bsdf_base, channel_mean, check_exponent, choice, cos_power,
+                      get_reflectance, opaque_float, sample_weight)
 
 VARIANT = mi.variant()
 
@@ -62,11 +62,11 @@ FORMS = ("normalized", "brdf", "lighting")
 SAMPLINGS = ("mixture", "cosine", "uniform")
 
 
-class Phong(mi.BSDF):
+class Phong(bsdf_base()):
     """Phong BSDF (normalized, brdf or lighting form); see the module docstring."""
 
     def __init__(self, props):
-        mi.BSDF.__init__(self, props)
+        super().__init__(props)
         self.m_kd, kd_range = get_reflectance(props, "phong", "diffuse_reflectance", 0.5)
         self.m_ks, ks_range = get_reflectance(props, "phong", "specular_reflectance", 0.2)
         self.m_form = choice(props, "phong", "form", FORMS, "normalized")
@@ -158,17 +158,7 @@ class Phong(mi.BSDF):
         bs.sampled_component = dr.select(choose_lobe, mi.UInt32(1), mi.UInt32(0))
         bs.sampled_type = dr.select(choose_lobe, mi.UInt32(+mi.BSDFFlags.GlossyReflection),
                                     mi.UInt32(+mi.BSDFFlags.DiffuseReflection))
-        ok = bs.pdf > 0
-        return bs, dr.select(ok, value / dr.select(ok, bs.pdf, 1.0), 0.0)
-
-    def eval(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)[0]
-
-    def pdf(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)[1]
-
-    def eval_pdf(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)
+        return bs, sample_weight(value, bs.pdf)
 
     def eval_diffuse_reflectance(self, si, active=True):
         return self.m_kd.eval(si, active)
