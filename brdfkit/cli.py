@@ -155,8 +155,11 @@ def cmd_study(args):
         lines += [f"{s['material'][:27]:<28}{s['strategy']:<10}{s['slope']:>7.2f}"
                   f"{s['relmse'][-1]:>12.3g}" for s in data["series"]]
     elif args.study == "stability":
+        from .variant import working_variants
+        variants = args.variants or [v for v in working_variants() if not
+                                     v.startswith("scalar_")]
         set_variant(args.variant)
-        data = study.run(variants=args.variants or (args.variant,), seed=args.seed)
+        data = study.run(variants=variants, seed=args.seed)
         bad = [p for p in data["points"] if p["state"] != "ok"]
         lines = [f"{len(data['points'])} points, {len(bad)} marked"]
         lines += [f"  {p['model']:<28} {p['parameter']}={p['value']:<8g} theta={p['theta_deg']:<5g}"
@@ -288,7 +291,8 @@ def build_parser():
     q.add_argument("materials", nargs="+", metavar="MATERIAL")
     q = studies.add_parser("stability", parents=[common],
                            help="where models and strategies fail, over parameters and angles")
-    q.add_argument("--variants", nargs="+", choices=SUPPORTED_VARIANTS, metavar="V")
+    q.add_argument("--variants", nargs="+", choices=SUPPORTED_VARIANTS, metavar="V",
+                   help="variants to sweep (default: every vectorised one that works here)")
     q = studies.add_parser("fit", parents=[common],
                            help="fit normalised Phong to microfacet references")
     q.add_argument("--max-theta", type=float, default=60.0, metavar="DEG")

@@ -68,6 +68,7 @@ class Lambert(bsdf_base()):
 
     def traverse(self, callback):
         callback.put("reflectance", self.m_reflectance, mi.ParamFlags.Differentiable)
+        callback.put("sampling", self.m_sampling, mi.ParamFlags.ReadOnly)
 
     def parameters_changed(self, keys):
         pass

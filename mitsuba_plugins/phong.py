@@ -38,6 +38,8 @@ exponent : float, default 30
     recompiles no kernel.
 form : {'normalized', 'brdf', 'lighting'}, default 'normalized'
 sampling : {'mixture', 'cosine', 'uniform'}, default 'mixture'
+    ``form`` and ``sampling`` select code paths; ``mi.traverse`` shows them
+    read-only (change them by loading a new BSDF).
 
 ``normalized`` with kd + ks > 1 in some channel logs a warning (energy gain);
 the other forms are not energy-bounded by design and do not warn.
@@ -167,6 +169,9 @@ class Phong(bsdf_base()):
         callback.put("diffuse_reflectance", self.m_kd, mi.ParamFlags.Differentiable)
         callback.put("specular_reflectance", self.m_ks, mi.ParamFlags.Differentiable)
         callback.put("exponent", self.m_exponent, mi.ParamFlags.Differentiable)
+        # form and sampling choose the code path: visible, read-only (load a new BSDF)
+        callback.put("form", self.m_form, mi.ParamFlags.ReadOnly)
+        callback.put("sampling", self.m_sampling, mi.ParamFlags.ReadOnly)
 
     def parameters_changed(self, keys):
         if "exponent" in keys or not keys:

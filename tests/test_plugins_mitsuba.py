@@ -87,8 +87,10 @@ def test_traverse_exposes_every_parameter_and_updates_without_recompiling():
     scene = scenes.load("directional", materials.resolve("phong-normalized"), spp=4, res=16)
     params = mi.traverse(scene)
     keys = set(params.keys())
-    for name in ("exponent", "diffuse_reflectance.value", "specular_reflectance.value"):
+    for name in ("exponent", "diffuse_reflectance.value", "specular_reflectance.value",
+                 "form", "sampling"):
         assert f"material.{name}" in keys
+    assert params["material.form"] == "normalized"
     key = "material.exponent"
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     means, hits = [], []

@@ -166,3 +166,36 @@ def test_the_report_opens_in_a_real_browser(local_run, tmp_path):
     dest = os.environ.get("BRDFKIT_SCREENSHOT")
     if dest:
         shutil.copy(shot, dest)
+
+
+def test_ctrl_c_on_the_command_leaves_a_partial_report_the_next_run_completes(local_run,
+                                                                              tmp_path):
+    """A real SIGINT to the whole process group, as Ctrl-C in a terminal sends."""
+    import signal
+    import sys
+    import time
+    out_full, _, spec_path = local_run
+    out = tmp_path / "killed"
+    exe = os.path.join(os.path.dirname(sys.executable), "brdfkit")
+    proc = subprocess.Popen([exe, "report", spec_path, "--out", str(out), "--workers", "1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    jobs = out / "jobs"
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        done = [d for d in (os.listdir(jobs) if jobs.exists() else [])
+                if not d.startswith(".")]
+        if len(done) >= 3 or proc.poll() is not None:
+            break
+        time.sleep(0.1)
+    assert proc.poll() is None, "the report finished before it could be interrupted"
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err.decode()[-2000:]
+    partial = load(str(out))
+    assert partial["partial"] is True
+    assert not [d for d in os.listdir(jobs) if d.startswith(".tmp")]
+    finished = len([d for d in os.listdir(jobs) if not d.startswith(".")])
+    doc = run_report(load_spec(spec_path), out=str(out), workers=1, progress=False)
+    assert doc["run"]["jobs"]["cached"] == finished
+    assert strip(load(str(out))) == strip(load(out_full))

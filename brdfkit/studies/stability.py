@@ -158,7 +158,8 @@ def figures(data, out, prefix="stability"):
 
 def report(materials, out_dir, seed=0):
     data = run(exponents=(1, 100, 1e4, 1e5), roughness=(1e-3, 0.05, 1.0),
-               angles=(0.0, 80.0, 89.9), samples=4096, chi2_samples=100_000, seed=seed)
+               angles=(0.0, 80.0, 89.9), variants=("llvm_ad_rgb", "llvm_ad_spectral"),
+               samples=4096, chi2_samples=100_000, seed=seed)
     files = figures(data, out_dir)
     return data, files
 
