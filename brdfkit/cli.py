@@ -141,55 +141,36 @@ def cmd_study(args):
     from . import set_variant
     from .io import atomic_write_json
     from .materials import resolve
+    from .scenes import path_of
     from .studies import module
     study = module(args.study)
     out = args.out or os.path.join("reports", f"study-{args.study}")
-    if args.study == "convergence":
-        from .scenes import path_of
+    if getattr(args, "scene", None):
         path_of(args.scene)
-        mats = [resolve(m) for m in args.materials]
-        set_variant(args.variant)
+    if args.study == "fit" and not 0 < args.max_theta < 90:
+        raise UsageError(f"--max-theta must be in (0, 90) degrees, got {args.max_theta}")
+    names = {"convergence": "materials", "fit": "references", "select": "reference"}
+    mats = getattr(args, names[args.study], None) if args.study in names else None
+    mats = [resolve(m) for m in mats] if isinstance(mats, list) else \
+        (resolve(mats) if mats else None)
+    variants = None
+    if args.study == "stability":
+        from .variant import working_variants
+        variants = args.variants or [v for v in working_variants() if not v.startswith("scalar_")]
+    set_variant(args.variant)
+    if args.study == "convergence":
         data = study.run(args.scene, mats, strategies=args.strategies, res=args.res,
                          reference_spp=args.reference_spp, seed=args.seed)
-        lines = [f"{'material':<28}{'strategy':<10}{'slope':>7}{'relMSE@max':>12}"]
-        lines += [f"{s['material'][:27]:<28}{s['strategy']:<10}{s['slope']:>7.2f}"
-                  f"{s['relmse'][-1]:>12.3g}" for s in data["series"]]
     elif args.study == "stability":
-        from .variant import working_variants
-        variants = args.variants or [v for v in working_variants() if not
-                                     v.startswith("scalar_")]
-        set_variant(args.variant)
         data = study.run(variants=variants, seed=args.seed)
-        bad = [p for p in data["points"] if p["state"] != "ok"]
-        lines = [f"{len(data['points'])} points, {len(bad)} marked"]
-        lines += [f"  {p['model']:<28} {p['parameter']}={p['value']:<8g} theta={p['theta_deg']:<5g}"
-                  f" {p['variant']:<16} {p['state']}" for p in bad]
     elif args.study == "fit":
-        if not 0 < args.max_theta < 90:
-            raise UsageError(f"--max-theta must be in (0, 90) degrees, got {args.max_theta}")
-        refs = [resolve(m) for m in args.references]
-        set_variant(args.variant)
-        data = study.run(refs, max_theta=args.max_theta, fit_kd=args.fit_kd, seed=args.seed)
-        lines = [f"{'reference':<28}{'alpha':>7}{'n':>9}{'(a^-2-1)/2':>12}{'ks':>7}{'kd':>7}"]
-        lines += [f"{f['reference'][:27]:<28}{str(f['alpha']):>7}{f['exponent']:>9.1f}"
-                  f"{(f['walter_mirror_exponent'] or float('nan')):>12.1f}"
-                  f"{f['specular_reflectance']:>7.3f}{f['diffuse_reflectance']:>7.3f}"
-                  for f in data["fits"]]
+        data = study.run(mats, max_theta=args.max_theta, fit_kd=args.fit_kd, seed=args.seed)
     else:
-        from .scenes import path_of
-        path_of(args.scene)
-        ref = resolve(args.reference)
-        set_variant(args.variant)
-        data = study.run(args.scene, ref, args.tolerance, seed=args.seed)
-        lines = [f"{'candidate':<28}{'mean dE2000':>12}{'ms':>8}"]
-        lines += [f"{r['model'][:27]:<28}{r['error']:>12.2f}{r['seconds'] * 1e3:>8.1f}"
-                  for r in data["candidates"]]
-        rec = data["recommended"]
-        lines.append(f"recommended: {rec['model'] if rec else 'none within the tolerance'}")
+        data = study.run(args.scene, mats, args.tolerance, seed=args.seed)
     data["files"] = study.figures(data, out)
     if args.json:
         atomic_write_json(args.json, data)
-    print("\n".join(lines))
+    print("\n".join(study.summary(data)))
     print(f"\nfigures in {out}/" + (f"; JSON in {args.json}" if args.json else ""))
     return 0
 

@@ -7,7 +7,8 @@
 * :mod:`.select`: the least model a scene needs within a colour tolerance.
 
 Each study module has ``run(...)`` (library; returns a JSON-able dict),
-``figures(data, out)`` (plots; returns ``{name: relative path}``), ``report(materials,
+``figures(data, out)`` (plots; returns ``{name: relative path}``), ``summary(data)``
+(lines for the terminal), ``report(materials,
 out_dir, seed)`` (a report job: returns ``(data, files)``) and ``html(data, out)``
 (its report section).  :data:`STUDIES` and :data:`STUDY_HTML` dispatch by name.
 """

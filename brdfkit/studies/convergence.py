@@ -157,3 +157,10 @@ def html(data, out):
     return (f"<h2 id='study-convergence'>Study: convergence in {esc(data['scene'])}</h2>{fig}"
             f"<table><tr><th>material</th><th>strategy</th><th>log-log slope</th>"
             f"<th>relMSE at max spp</th><th>efficiency</th></tr>{rows}</table>")
+
+
+def summary(data):
+    """Lines for the terminal."""
+    lines = [f"{'material':<28}{'strategy':<10}{'slope':>7}{'relMSE@max':>12}"]
+    return lines + [f"{s['material'][:27]:<28}{s['strategy']:<10}{s['slope']:>7.2f}"
+                    f"{s['relmse'][-1]:>12.3g}" for s in data["series"]]

@@ -223,3 +223,12 @@ def html(data, out):
     return (f"<h2 id='study-fit'>Study: Phong fitted to microfacet references</h2>"
             f"<div class='figs'>{figs}</div><table><tr><th>reference</th><th>α</th>"
             f"<th>fitted n</th><th>(α⁻²−1)/2</th><th>ks</th><th>loss</th></tr>{rows}</table>")
+
+
+def summary(data):
+    """Lines for the terminal."""
+    lines = [f"{'reference':<28}{'alpha':>7}{'n':>9}{'(a^-2-1)/2':>12}{'ks':>7}{'kd':>7}"]
+    return lines + [f"{f['reference'][:27]:<28}{str(f['alpha']):>7}{f['exponent']:>9.1f}"
+                    f"{(f['walter_mirror_exponent'] or float('nan')):>12.1f}"
+                    f"{f['specular_reflectance']:>7.3f}{f['diffuse_reflectance']:>7.3f}"
+                    for f in data["fits"]]

@@ -122,3 +122,12 @@ def html(data, out):
             f"{esc(data['scene'])} (tolerance ΔE {data['tolerance']})</h2>{pick}{fig}"
             f"<table><tr><th>candidate</th><th>mean ΔE2000</th><th>ms at {data['spp']} spp"
             f"</th></tr>{rows}</table>")
+
+
+def summary(data):
+    """Lines for the terminal."""
+    lines = [f"{'candidate':<28}{'mean dE2000':>12}{'ms':>8}"]
+    lines += [f"{r['model'][:27]:<28}{r['error']:>12.2f}{r['seconds'] * 1e3:>8.1f}"
+              for r in data["candidates"]]
+    rec = data["recommended"]
+    return lines + [f"recommended: {rec['model'] if rec else 'none within the tolerance'}"]

@@ -177,3 +177,11 @@ def html(data, out):
             f"energy (albedo above 1), non-finite.</p><div class='figs'>{figs}</div>"
             f"<table><tr><th>model</th><th>variant</th><th>parameter</th><th>θi</th>"
             f"<th>state</th></tr>{rows}</table>")
+
+
+def summary(data):
+    """Lines for the terminal: every marked point."""
+    bad = [p for p in data["points"] if p["state"] != "ok"]
+    return [f"{len(data['points'])} points, {len(bad)} marked"] + [
+        f"  {p['model']:<28} {p['parameter']}={p['value']:<8g} theta={p['theta_deg']:<5g}"
+        f" {p['variant']:<16} {p['state']}" for p in bad]
