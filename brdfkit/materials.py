@@ -75,10 +75,6 @@ class Material:
         except Exception as exc:        # Mitsuba wraps plugin errors in RuntimeError
             raise ParameterError("material", self.name, _load_error_hint(exc)) from None
 
-    def scene_dict(self):
-        """The BSDF as a value for a scene dict (the loaded object for XML)."""
-        return self.load() if "xml" in self.spec else json.loads(json.dumps(self.spec))
-
     def __repr__(self):
         return f"Material({self.name!r}, {self.spec!r})"
 
