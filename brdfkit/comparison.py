@@ -16,7 +16,7 @@ from . import metrics as _metrics
 from . import plots
 from .errors import ParameterError
 from .io import atomic_write_json
-from .render import check_settings, render, reference, srgb8, write_outputs
+from .render import RenderResult, check_settings, render, reference, srgb8, write_outputs
 
 #: Reference spp when none is given: 16x the test spp, at least 1024.
 def default_reference_spp(spp):
@@ -26,6 +26,13 @@ def default_reference_spp(spp):
 def folder_name(name):
     """A file-system-safe folder name for a material label."""
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_")[:80] or "material"
+
+
+def compare_to_reference(image, ref, label, folder):
+    """Metrics of ``image`` against ``ref``; writes ``folder/difference.png``."""
+    fig, _ = plots.difference(image, ref, label)
+    plots.save(fig, os.path.join(folder, "difference.png"))
+    return _metrics.compare(image, ref)
 
 
 def run_comparison(scene, mats, out, spp=64, res=128, seed=0, reference_material=None,
@@ -60,15 +67,13 @@ def run_comparison(scene, mats, out, spp=64, res=128, seed=0, reference_material
         summary["reference"] = {"material": reference_material.name, "spp": rspp,
                                 "cache": ref_path, "cached": cached,
                                 "bsdf": reference_material.spec}
-        from .render import RenderResult
         write_outputs(RenderResult(ref_img, str(scene), reference_material.name, rspp, res,
                                    seed, results[0].variant, float("nan"), float("nan"),
                                    {"cache": ref_path}), os.path.join(out, "reference"))
         for rec, r in zip(records, results):
-            rec["metrics"] = _metrics.compare(r.image, ref_img)
-            fig, _ = plots.difference(r.image, ref_img, f"{r.material} vs "
-                                      f"{reference_material.name}")
-            plots.save(fig, os.path.join(out, rec["folder"], "difference.png"))
+            rec["metrics"] = compare_to_reference(r.image, ref_img,
+                                                  f"{r.material} vs {reference_material.name}",
+                                                  os.path.join(out, rec["folder"]))
     atomic_write_json(os.path.join(out, "comparison.json"), summary)
     return summary
 

@@ -177,6 +177,17 @@ def default_cache_dir():
                           os.path.join(os.path.expanduser("~"), ".cache", "brdfkit"))
 
 
+#: Offset of a reference render's seed from the test renders' seed, so that the two
+#: never share random numbers.
+REFERENCE_SEED_OFFSET = 1_000_003
+
+
+def render_reference(scene, material, spp, res, seed=0, progress=True, **scene_params):
+    """A converged render of ``material`` (seeded apart from the test renders)."""
+    return render(scene, material, spp=spp, res=res, seed=seed + REFERENCE_SEED_OFFSET,
+                  progress=progress, **scene_params)
+
+
 def reference(scene, material, res, spp, cache_dir=None, seed=0, progress=True,
               **scene_params):
     """A converged render of ``material``, cached on disk by :func:`reference_key`.
@@ -188,8 +199,7 @@ def reference(scene, material, res, spp, cache_dir=None, seed=0, progress=True,
     path = os.path.join(cache_dir, "references", f"{key}.exr")
     if os.path.exists(path):
         return read_exr(path), path, True
-    result = render(scene, material, spp=spp, res=res, seed=seed + 1_000_003,
-                    progress=progress, **scene_params)
+    result = render_reference(scene, material, spp, res, seed, progress, **scene_params)
     import mitsuba as mi
     with atomic_path(path) as tmp:
         mi.Bitmap(result.image).write(tmp)

@@ -61,6 +61,15 @@ def _failures(doc):
     return f'<h2 id="failures">Failed jobs ({len(doc["failures"])})</h2>{items}'
 
 
+def figures_html(files):
+    """A ``<div class="figs">`` of ``{caption: relative path}`` images ("" when empty)."""
+    if not files:
+        return ""
+    figs = "".join(f'<figure><img src="{esc(p)}" alt="{esc(k)}"></figure>'
+                   for k, p in files.items())
+    return f'<div class="figs">{figs}</div>'
+
+
 def _fig(out, rel, fig_ax, caption):
     plots.save(fig_ax[0], os.path.join(out, rel))
     return f'<figure><img src="{esc(rel)}" alt="{esc(caption)}"><figcaption>{esc(caption)}' \

@@ -182,16 +182,16 @@ def _write_images(result, tmp):
 
 
 def _run_reference(job, tmp, out):
-    from ..render import render
+    from ..render import render_reference
     p = job["params"]
-    res = render(p["scene"]["path"], _material(p["material"]), spp=p["spp"], res=p["res"],
-                 seed=p["seed"] + 1_000_003, progress=False)
+    res = render_reference(p["scene"]["path"], _material(p["material"]), p["spp"], p["res"],
+                           p["seed"], progress=False)
     return {"material": p["material"]["name"], "scene": p["scene"]["scene"],
             "spp": p["spp"]}, _write_images(res, tmp)
 
 
 def _run_render(job, tmp, out):
-    from .. import metrics, plots
+    from ..comparison import compare_to_reference
     from ..render import read_exr, render
     p = job["params"]
     res = render(p["scene"]["path"], _material(p["material"]), spp=p["spp"], res=p["res"],
@@ -201,9 +201,8 @@ def _run_render(job, tmp, out):
             "metrics": None}
     if job["deps"]:
         ref = read_exr(os.path.join(out, "jobs", job["deps"][0], "image.exr"))
-        data["metrics"] = metrics.compare(res.image, ref)
-        fig, _ = plots.difference(res.image, ref, f"{p['material']['name']} vs reference")
-        plots.save(fig, os.path.join(tmp, "difference.png"))
+        data["metrics"] = compare_to_reference(res.image, ref,
+                                               f"{p['material']['name']} vs reference", tmp)
         files["difference"] = "difference.png"
     return data, files
 

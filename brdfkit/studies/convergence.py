@@ -146,14 +146,12 @@ def report(materials, out_dir, seed=0):
 
 
 def html(data, out):
-    from ..report.html import esc
+    from ..report.html import esc, figures_html
     rows = "".join(f"<tr><td>{esc(s['material'])}</td><td>{esc(s['strategy'])}</td>"
                    f"<td class='num'>{s['slope']:.2f}</td><td class='num'>"
                    f"{s['relmse'][-1]:.3g}</td><td class='num'>"
                    f"{(s['efficiency'][-1] or 0):.3g}</td></tr>" for s in data["series"])
-    img = data.get("files", {}).get("error_time")
-    fig = f'<div class="figs"><figure><img src="{esc(img)}" alt="error against time">' \
-          f'</figure></div>' if img else ""
+    fig = figures_html(data.get("files"))
     return (f"<h2 id='study-convergence'>Study: convergence in {esc(data['scene'])}</h2>{fig}"
             f"<table><tr><th>material</th><th>strategy</th><th>log-log slope</th>"
             f"<th>relMSE at max spp</th><th>efficiency</th></tr>{rows}</table>")

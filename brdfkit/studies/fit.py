@@ -211,17 +211,15 @@ def report(materials, out_dir, seed=0):
 
 
 def html(data, out):
-    from ..report.html import esc
+    from ..report.html import esc, figures_html
     rows = "".join(
         f"<tr><td>{esc(f['reference'])}</td><td class='num'>{f['alpha']}</td>"
         f"<td class='num'>{f['exponent']:.1f}</td><td class='num'>"
         f"{(f['walter_mirror_exponent'] or float('nan')):.1f}</td><td class='num'>"
         f"{f['specular_reflectance']:.3f}</td><td class='num'>{f['error']:.3g}</td></tr>"
         for f in data["fits"])
-    figs = "".join(f'<figure><img src="{esc(p)}" alt="{esc(k)}"></figure>'
-                   for k, p in data.get("files", {}).items())
     return (f"<h2 id='study-fit'>Study: Phong fitted to microfacet references</h2>"
-            f"<div class='figs'>{figs}</div><table><tr><th>reference</th><th>α</th>"
+            f"{figures_html(data.get('files'))}<table><tr><th>reference</th><th>α</th>"
             f"<th>fitted n</th><th>(α⁻²−1)/2</th><th>ks</th><th>loss</th></tr>{rows}</table>")
 
 

@@ -107,7 +107,7 @@ def report(materials, out_dir, seed=0):
 
 
 def html(data, out):
-    from ..report.html import esc
+    from ..report.html import esc, figures_html
     rec = data["recommended"]
     pick = f"<p>Recommended: <b>{esc(rec['model'])}</b> (ΔE {rec['error']:.2f}, " \
            f"{rec['seconds'] * 1e3:.1f} ms)</p>" if rec else "<p>No candidate is within the " \
@@ -115,9 +115,7 @@ def html(data, out):
     rows = "".join(f"<tr><td>{esc(r['model'])}</td><td class='num'>{r['error']:.2f}</td>"
                    f"<td class='num'>{r['seconds'] * 1e3:.1f}</td></tr>"
                    for r in data["candidates"])
-    img = data.get("files", {}).get("cost_error")
-    fig = f'<div class="figs"><figure><img src="{esc(img)}" alt="cost against error">' \
-          f'</figure></div>' if img else ""
+    fig = figures_html(data.get("files"))
     return (f"<h2 id='study-select'>Study: model selection for {esc(data['reference'])} in "
             f"{esc(data['scene'])} (tolerance ΔE {data['tolerance']})</h2>{pick}{fig}"
             f"<table><tr><th>candidate</th><th>mean ΔE2000</th><th>ms at {data['spp']} spp"

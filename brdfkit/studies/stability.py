@@ -165,16 +165,15 @@ def report(materials, out_dir, seed=0):
 
 
 def html(data, out):
-    from ..report.html import esc
-    figs = "".join(f'<figure><img src="{esc(p)}" alt="{esc(k)}"></figure>'
-                   for k, p in data.get("files", {}).items())
+    from ..report.html import esc, figures_html
+    figs = figures_html(data.get("files"))
     bad = [p for p in data["points"] if p["state"] != "ok"]
     rows = "".join(f"<tr><td>{esc(p['model'])}</td><td>{esc(p['variant'])}</td>"
                    f"<td>{esc(p['parameter'])} = {p['value']:g}</td><td>{p['theta_deg']:g}°</td>"
                    f"<td class='FAIL'>{esc(p['state'])}</td></tr>" for p in bad)
     return (f"<h2 id='study-stability'>Study: stability</h2><p>States: ok, variance (relative "
             f"standard error above {data['variance_limit']}), sampling (chi-square rejects), "
-            f"energy (albedo above 1), non-finite.</p><div class='figs'>{figs}</div>"
+            f"energy (albedo above 1), non-finite.</p>{figs}"
             f"<table><tr><th>model</th><th>variant</th><th>parameter</th><th>θi</th>"
             f"<th>state</th></tr>{rows}</table>")
 
