@@ -96,11 +96,22 @@ def cmd_doctor(args):
 
 
 def cmd_materials(args):
-    from .materials import catalog
-    for name, (spec, text) in catalog().items():
-        print(f"{name:<18}{text}")
+    from . import models
+    if args.models:
+        for m in models.models():
+            print(f"{m.name} (plugin {m.plugin}; {m.family}, {m.lobe}): {m.description}")
+            for p in m.parameters:
+                print(f"    {p.name:<22}{p.allowed()}, default {p.default}: {p.doc}")
+            if m.strategies:
+                print(f"    strategies: {', '.join(m.strategies)}")
+            if m.fit:
+                print(f"    fit: {', '.join(f.name for f in m.fit.free)}")
+        return 0
+    print(f"{'name':<20}{'family':<18}{'lobe':<13}description")
+    for model, preset in models.presets():
+        print(f"{preset.name:<20}{model.family:<18}{model.lobe:<13}{preset.description}")
         if args.verbose:
-            print(f"{'':<18}{json.dumps(spec)}")
+            print(f"{'':<20}{json.dumps(model.spec(**preset.params))}")
     return 0
 
 
@@ -217,41 +228,38 @@ def cmd_report(args):
     return {"ok": EXIT_OK, "fail": EXIT_FAILED}.get(doc["outcome"], EXIT_ERROR)
 
 
+def _study_settings(args):
+    """The ``Config`` fields a ``brdfkit study`` command line sets (materials resolved)."""
+    from .materials import resolve
+    if args.study == "convergence":
+        return {"scene": args.scene, "materials": tuple(resolve(m) for m in args.materials),
+                "strategies": tuple(args.strategies) if args.strategies else None,
+                "res": args.res, "reference_spp": args.reference_spp}
+    if args.study == "stability":
+        from .variant import working_variants
+        return {"variants": tuple(args.variants or [v for v in working_variants()
+                                                    if not v.startswith("scalar_")])}
+    if args.study == "fit":
+        return {"references": tuple(resolve(m) for m in args.references),
+                "max_theta": args.max_theta, "fit_kd": args.fit_kd, "model": args.model}
+    return {"scene": args.scene, "reference": resolve(args.reference),
+            "tolerance": args.tolerance}
+
+
 def cmd_study(args):
     from . import set_variant
     from .io import atomic_write_json, check_output_dir, check_output_file
-    from .materials import resolve
-    from .scenes import path_of
     from .studies import module
     study = module(args.study)
     out = check_output_dir(args.out or os.path.join("reports", f"study-{args.study}"), "--out")
     if args.json:
         check_output_file(args.json, "--json")
-    if getattr(args, "scene", None):
-        path_of(args.scene)
-    if args.study == "fit" and not 0 < args.max_theta < 90:
-        raise UsageError(f"--max-theta must be in (0, 90) degrees, got {args.max_theta}")
-    names = {"convergence": "materials", "fit": "references", "select": "reference"}
-    mats = getattr(args, names[args.study], None) if args.study in names else None
-    mats = [resolve(m) for m in mats] if isinstance(mats, list) else \
-        (resolve(mats) if mats else None)
-    variants = None
-    if args.study == "stability":
-        from .variant import working_variants
-        variants = args.variants or [v for v in working_variants() if not v.startswith("scalar_")]
+    config = study.Config(**_study_settings(args), seed=args.seed).check("--")
     set_variant(args.variant)
     _import_files(args)
-    for m in (mats if isinstance(mats, list) else [mats] if mats else []):
+    for m in config.all_materials():
         m.load()                        # bad materials fail before any work
-    if args.study == "convergence":
-        data = study.run(args.scene, mats, strategies=args.strategies, res=args.res,
-                         reference_spp=args.reference_spp, seed=args.seed)
-    elif args.study == "stability":
-        data = study.run(variants=variants, seed=args.seed)
-    elif args.study == "fit":
-        data = study.run(mats, max_theta=args.max_theta, fit_kd=args.fit_kd, seed=args.seed)
-    else:
-        data = study.run(args.scene, mats, args.tolerance, seed=args.seed)
+    data = study.run(config)
     data["files"] = study.figures(data, out)
     if args.json:
         atomic_write_json(args.json, data)
@@ -298,6 +306,8 @@ def build_parser():
 
     p = sub.add_parser("materials", help="list the material catalog")
     p.add_argument("-v", "--verbose", action="store_true", help="also print each dict")
+    p.add_argument("--models", action="store_true",
+                   help="list the registered models with their parameters instead")
     p.set_defaults(func=cmd_materials)
 
     p = sub.add_parser("check", help="validate BSDFs: energy, reciprocity, sampling, finite")
@@ -376,9 +386,12 @@ def build_parser():
     q.add_argument("--variants", nargs="+", choices=SUPPORTED_VARIANTS, metavar="V",
                    help="variants to sweep (default: every vectorised one that works here)")
     q = studies.add_parser("fit", parents=[common],
-                           help="fit normalised Phong to microfacet references")
+                           help="fit an empirical model (default normalised Phong) to "
+                                "references")
     q.add_argument("--max-theta", type=float, default=60.0, metavar="DEG")
     q.add_argument("--fit-kd", action="store_true", help="fit kd too (kd + ks <= 1)")
+    q.add_argument("--model", default="phong", metavar="NAME",
+                   help="the empirical model to fit (default phong)")
     q.add_argument("references", nargs="+", metavar="REFERENCE")
     q = studies.add_parser("select", parents=[common],
                            help="the cheapest model within a ΔE2000 tolerance in a scene")
@@ -400,6 +413,9 @@ def main(argv=None):
     except BrdfkitError as exc:
         print(f"brdfkit: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:             # output piped into `head`: not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except Exception as exc:            # a crash: not a check result, so not exit 1
         import traceback
         traceback.print_exc()

@@ -8,16 +8,8 @@ One syntax names a material in every command, report spec and study (:func:`reso
 * ``FILE.xml`` holding a ``<bsdf>`` (or a ``<scene>`` with one top-level ``<bsdf>``), or
   ``FILE.xml#id`` to pick one of several by id.
 
-Catalog decisions, each measured with ``brdfkit check`` on Mitsuba 3.9.1:
-
-* microfacet presets use ``material="none"`` (Fresnel = 1), so that their
-  energy loss is the masking-shadowing loss alone;
-* Beckmann presets use Mitsuba's default sampling (``sample_visible=true``):
-  its visible-normal sampler is exact, while ``eval``, ``pdf`` and the weight
-  use Mitsuba's rational approximation of Smith's G1; the two disagree by at
-  most 0.33 % (significant, within the energy tolerance: ``brdfkit check``
-  warns), which no rendering can see;
-* ``roughplastic`` uses GGX (its default is Beckmann).
+The catalog is every registered model's presets (:mod:`brdfkit.models`, where each
+preset's decisions are written down).
 """
 
 import copy
@@ -26,6 +18,7 @@ import os
 import re
 import xml.etree.ElementTree as ET
 
+from . import models as _models
 from .errors import ParameterError
 
 #: The key of a :class:`Material` spec holding a ``<bsdf>`` element as XML text.
@@ -33,33 +26,8 @@ XML_KEY = "bsdf_xml"
 #: The version a bare ``<bsdf>`` is loaded with (the scenes' version).
 XML_VERSION = "3.0.0"
 
-CATALOG = {
-    "lambert": ({"type": "lambert", "reflectance": 0.8},
-                "Lambert (brdfkit plugin), reflectance 0.8"),
-    "phong-normalized": ({"type": "phong", "form": "normalized", "exponent": 40,
-                          "diffuse_reflectance": 0.5, "specular_reflectance": 0.3},
-                         "Phong, Lafortune-Willems normalised, n = 40, kd 0.5, ks 0.3"),
-    "phong-brdf": ({"type": "phong", "form": "brdf", "exponent": 40,
-                    "diffuse_reflectance": 0.5, "specular_reflectance": 0.3},
-                   "Phong, naive BRDF transcription, n = 40, kd 0.5, ks 0.3"),
-    "phong-lighting": ({"type": "phong", "form": "lighting", "exponent": 40,
-                        "diffuse_reflectance": 0.5, "specular_reflectance": 0.3},
-                       "Phong, the lecture's lighting equation, n = 40, kd 0.5, ks 0.3"),
-    "diffuse": ({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.8, 0.8, 0.8]}},
-                "Mitsuba's diffuse, reflectance 0.8"),
-    "ggx-0.1": ({"type": "roughconductor", "distribution": "ggx", "alpha": 0.1,
-                 "material": "none"}, "Mitsuba roughconductor, GGX, alpha 0.1, F = 1"),
-    "ggx-0.3": ({"type": "roughconductor", "distribution": "ggx", "alpha": 0.3,
-                 "material": "none"}, "Mitsuba roughconductor, GGX, alpha 0.3, F = 1"),
-    "beckmann-0.1": ({"type": "roughconductor", "distribution": "beckmann", "alpha": 0.1,
-                      "material": "none"},
-                     "Mitsuba roughconductor, Beckmann, alpha 0.1, F = 1"),
-    "beckmann-0.3": ({"type": "roughconductor", "distribution": "beckmann", "alpha": 0.3,
-                      "material": "none"},
-                     "Mitsuba roughconductor, Beckmann, alpha 0.3, F = 1"),
-    "roughplastic": ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.1},
-                     "Mitsuba roughplastic, GGX, alpha 0.1 (default colours)"),
-}
+#: ``{name: (mi.load_dict dict, description)}``: every model's presets, in registry order.
+CATALOG = {p.name: (m.spec(**p.params), p.description) for m, p in _models.presets()}
 
 
 def catalog():
@@ -214,15 +182,14 @@ def resolve(text, base_dir=None):
     'phong(exponent=5)'
     >>> resolve("roughconductor").spec
     {'type': 'roughconductor'}
-    >>> resolve("no-such-thing")
+    >>> resolve("no-such-thing")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
     brdfkit.errors.ParameterError: material='no-such-thing' is not allowed: material must be \
-a catalog name (lambert, phong-normalized, phong-brdf, phong-lighting, diffuse, ggx-0.1, \
-ggx-0.3, beckmann-0.1, beckmann-0.3, roughplastic), the name of a registered Mitsuba BSDF \
-plugin (e.g. phong, roughconductor, or one your --import file registers), an inline JSON \
-dict with a "type", or an XML file with a <bsdf> (FILE.xml, or FILE.xml#id to pick one of \
-several)
+a catalog name (lambert, orennayar-0.3, ..., roughplastic), the name of a registered Mitsuba \
+BSDF plugin (e.g. phong, roughconductor, or one your --import file registers), an inline \
+JSON dict with a "type", or an XML file with a <bsdf> (FILE.xml, or FILE.xml#id to pick one \
+of several)
     """
     if isinstance(text, dict):
         return _from_dict(text)

@@ -26,7 +26,7 @@ def _value_element(name, value):
     if isinstance(value, bool):
         return ET.Element("boolean", name=name, value="true" if value else "false")
     if isinstance(value, int):
-        return ET.Element("float" if name in _FLOAT_NAMES else "integer", name=name,
+        return ET.Element("float" if name in _float_names() else "integer", name=name,
                           value=str(value))
     if isinstance(value, float):
         return ET.Element("float", name=name, value=repr(value))
@@ -49,10 +49,16 @@ def _value_element(name, value):
                          "a number, boolean, string or nested plugin dict")
 
 
-# Parameters that are floats even when written as integers in a dict.
-_FLOAT_NAMES = {"exponent", "alpha", "alpha_u", "alpha_v", "eta", "k", "int_ior", "ext_ior",
-                "specular_sampling_weight", "reflectance", "diffuse_reflectance",
-                "specular_reflectance", "weight", "scale", "value"}
+# Parameters that are floats even when written as integers in a dict: every registered
+# model's numeric parameters (brdfkit.models), and those of Mitsuba's plugins that
+# nest others (blendbsdf's weight, textures' scale and value, plastics' sampling weight).
+_GENERIC_FLOATS = {"weight", "scale", "value", "specular_sampling_weight", "eta", "k",
+                   "int_ior", "ext_ior"}
+
+
+def _float_names():
+    from . import models
+    return models.float_names() | _GENERIC_FLOATS
 
 
 def plugin_element(tag, spec, name=None, id=None):

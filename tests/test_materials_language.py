@@ -248,7 +248,7 @@ def test_changing_a_plugin_file_changes_every_job_hash(files, tmp_path):
 def bad_forms(f):
     """(MATERIAL, needles the message must hold)."""
     return [
-        ("no_such_bsdf", ["catalog name (lambert, phong-normalized", "registered Mitsuba BSDF "
+        ("no_such_bsdf", ["catalog name (lambert, orennayar-0.3", "registered Mitsuba BSDF "
                           "plugin"]),
         ("no-such-thing", ["catalog name (lambert", "registered Mitsuba BSDF plugin"]),
         ("sphere", ["'sphere' is a Mitsuba Shape plugin, not a BSDF"]),

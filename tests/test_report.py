@@ -140,8 +140,9 @@ def test_bad_specs_name_the_key(tmp_path, text, key):
 def test_the_default_spec_names_the_issue_materials_and_every_scene():
     spec = load_spec()
     names = [m.name for m in spec["materials"]]
-    for n in ("lambert", "phong-normalized", "phong-brdf", "phong-lighting", "diffuse",
-              "ggx-0.1", "ggx-0.3", "beckmann-0.1", "beckmann-0.3"):
+    for n in ("lambert", "orennayar-0.3", "phong-normalized", "phong-brdf", "phong-lighting",
+              "blinnphong-160", "ggx-0.1", "ggx-0.3", "beckmann-0.1", "beckmann-0.3",
+              "phong-gold", "blinnphong-gold", "gold-ggx-0.2"):
         assert n in names
     assert spec["scenes"] == ["directional", "point", "spot", "ambient", "furnace"]
 

@@ -18,9 +18,9 @@ SHARP = {"type": "phong", "exponent": 1000, "diffuse_reflectance": 0.1,
 def conv(tmp_path_factory):
     import brdfkit
     brdfkit.set_variant("llvm_ad_rgb")
-    return convergence.run("ambient", [resolve("lambert"), resolve(SHARP)],
-                           strategies=["lobe", "cosine", "uniform", "mis"], res=48,
-                           reference_spp=2048)
+    return convergence.run(convergence.Config(
+        scene="ambient", materials=(resolve("lambert"), resolve(SHARP)),
+        strategies=("lobe", "cosine", "uniform", "mis"), res=48, reference_spp=2048))
 
 
 def test_unbiased_strategies_converge_as_one_over_spp(conv):
@@ -45,7 +45,7 @@ def test_pareto_front_is_not_dominated(conv):
 def test_fitted_exponent_falls_as_roughness_grows():
     refs = [resolve({"type": "roughconductor", "distribution": "ggx", "alpha": a,
                      "material": "none"}) for a in (0.05, 0.1, 0.2, 0.4)]
-    fits = fit.run(refs)["fits"]
+    fits = fit.run(fit.Config(references=tuple(refs)))["fits"]
     n = [f["exponent"] for f in fits]
     assert all(a > b for a, b in zip(n, n[1:])), n
     # and follows the mirror-lobe correspondence n = (alpha^-2 - 1)/2 within a factor 2
@@ -58,19 +58,22 @@ def test_fitted_exponent_falls_as_roughness_grows():
 
 
 def test_select_picks_lambert_for_diffuse_and_never_for_a_sharp_metal():
-    d = select.run("point", resolve("diffuse"), tolerance=2.0, reference_spp=256)
+    d = select.run(select.Config(scene="point", reference=resolve("diffuse"), tolerance=2.0,
+                                 reference_spp=256))
     assert d["recommended"]["model"] == "lambert"
     for metal in ("ggx-0.1", {"type": "roughconductor", "distribution": "ggx", "alpha": 0.05,
                               "material": "none"}):
-        d = select.run("point", resolve(metal), tolerance=2.0, reference_spp=256)
+        d = select.run(select.Config(scene="point", reference=resolve(metal), tolerance=2.0,
+                                     reference_spp=256))
         assert d["recommended"] is None or d["recommended"]["model"] != "lambert"
         lam = next(c for c in d["candidates"] if c["model"] == "lambert")
         assert lam["error"] > 2.0
 
 
 def test_stability_marks_the_lighting_form_at_grazing_and_not_a_correct_sharp_lobe():
-    d = stability.run(models=["phong lighting / lobe", "phong normalized / lobe"],
-                      exponents=(1, 1e3, 1e5), angles=(0.0, 60.0, 89.9))
+    d = stability.run(stability.Config(models=("phong lighting / lobe",
+                                               "phong normalized / lobe"),
+                                       exponents=(1, 1e3, 1e5), angles=(0.0, 60.0, 89.9)))
     state = {(p["model"], p["value"], p["theta_deg"]): p["state"] for p in d["points"]}
     assert state[("phong lighting / lobe", 1.0, 89.9)] == "energy"
     assert state[("phong lighting / lobe", 1.0, 0.0)] == "ok"
@@ -78,8 +81,8 @@ def test_stability_marks_the_lighting_form_at_grazing_and_not_a_correct_sharp_lo
 
 
 def test_stability_marks_variance_blow_up_of_uniform_sampling():
-    d = stability.run(models=["phong normalized / uniform"], exponents=(1, 1e4),
-                      angles=(0.0,))
+    d = stability.run(stability.Config(models=("phong normalized / uniform",),
+                                       exponents=(1, 1e4), angles=(0.0,)))
     state = {p["value"]: p["state"] for p in d["points"]}
     assert state[1.0] == "ok" and state[1e4] == "variance"
     # the exact relative standard error at 4096 samples, from the second moment:
@@ -97,8 +100,9 @@ def test_stability_marks_variance_blow_up_of_uniform_sampling():
 def test_stability_never_calls_cosine_or_uniform_sampling_of_a_sharp_lobe_ok(seed):
     """n >= 1e5 below 89 degrees: the sampler misses the lobe (bias) or hits it
     rarely with huge weights (variance), whatever its luck."""
-    d = stability.run(models=["phong normalized / cosine", "phong normalized / uniform"],
-                      exponents=(1e5,), angles=(0.0, 30.0, 60.0, 75.0, 85.0), seed=seed)
+    d = stability.run(stability.Config(
+        models=("phong normalized / cosine", "phong normalized / uniform"), exponents=(1e5,),
+        angles=(0.0, 30.0, 60.0, 75.0, 85.0), seed=seed))
     states = [p["state"] for p in d["points"]]
     assert "ok" not in states and set(states) <= {"bias", "variance"}
 
@@ -157,6 +161,231 @@ def test_a_report_renders_its_studies(tmp_path):
     assert not doc["failures"], doc["failures"]
     assert doc["studies"]["fit"]["fits"][0]["reference"] == "ggx-0.3"
     html = open(os.path.join(out, "index.html")).read()
-    assert "Study: Phong fitted" in html and "Study: convergence" in html
+    assert "Study: phong fitted" in html and "Study: convergence" in html
     for rel in doc["studies"]["fit"]["files"].values():
         assert os.path.exists(os.path.join(out, rel))
+
+
+# -- the studies' interface: typed configs, report settings, no import cycle ------------------
+
+@pytest.mark.parametrize("make, prefix, name", [
+    (lambda: select.Config(reference=resolve("diffuse"), tolerance=-1), "studies.select",
+     "studies.select.tolerance"),
+    (lambda: select.Config(reference=resolve("diffuse"), tolerance=0), "--", "--tolerance"),
+    (lambda: select.Config(reference=resolve("diffuse"), repeats=0), None, "repeats"),
+    (lambda: select.Config(), "studies.select", "studies.select.reference"),
+    (lambda: convergence.Config(materials=(resolve("lambert"),), res=2), "--", "--res"),
+    (lambda: convergence.Config(materials=(resolve("lambert"),), reference_spp=0), "--",
+     "--reference-spp"),
+    (lambda: convergence.Config(materials=(resolve("lambert"),), strategies=("magic",)),
+     "studies.convergence", "studies.convergence.strategies"),
+    (lambda: convergence.Config(materials=(resolve("ggx-0.1"),), strategies=("lobe",)), "--",
+     "--strategies"),
+    (lambda: convergence.Config(scene="moon", materials=(resolve("lambert"),)), "--",
+     "--scene"),
+    (lambda: convergence.Config(), None, "materials"),
+    (lambda: fit.Config(references=(resolve("ggx-0.1"),), max_theta=90), "--", "--max-theta"),
+    (lambda: fit.Config(), "studies.fit", "studies.fit.references"),
+    (lambda: stability.Config(models=("nope",)), None, "models"),
+    (lambda: stability.Config(angles=(0.0, 90.0)), "studies.stability",
+     "studies.stability.angles"),
+    (lambda: stability.Config(variants=("scalar_rgb",)), "--", "--variants"),
+    (lambda: stability.Config(significance=1.5), None, "significance"),
+])
+def test_config_check_errors_name_the_parameter(make, prefix, name):
+    from brdfkit.errors import ParameterError
+    with pytest.raises(ParameterError) as info:
+        make().check(prefix)
+    assert info.value.name == name
+    assert str(info.value).startswith(f"{name}=") and "\n" not in str(info.value)
+
+
+def test_default_configs_check():
+    for c in (convergence.Config(materials=(resolve("lambert"),)), stability.Config(),
+              fit.Config(references=(resolve("ggx-0.1"),)),
+              select.Config(reference=resolve("diffuse"))):
+        assert c.check() is c
+
+
+def test_an_empty_settings_table_is_the_reports_defaults():
+    mats = [resolve(m) for m in ("lambert", "phong-brdf", "ggx-0.3", "diffuse", "ggx-0.1")]
+    c = convergence.Config.from_settings({}, mats, 3)
+    assert (c.scene, c.spp, c.res, c.reference_spp, c.seed) == \
+        ("ambient", (8, 16, 32, 64, 128), 64, 2048, 3)
+    assert c.materials == tuple(mats)
+    assert [c.wanted(m) for m in mats] == [("lobe", "uniform"), ("lobe", "uniform"), ("mis",),
+                                          ("mis",), ("mis",)]
+    s = stability.Config.from_settings({}, mats, 3)
+    assert s == stability.Config(plugin_variants=("llvm_ad_spectral",), seed=3)
+    f = fit.Config.from_settings({}, mats, 3)
+    assert [r.name for r in f.references] == ["ggx-0.3", "ggx-0.1"]
+    assert (f.max_theta, f.fit_kd, f.model, f.seed) == (60.0, False, "phong", 3)
+    f = fit.Config.from_settings({}, [resolve("lambert")], 0)        # no microfacet: catalog's
+    from brdfkit.materials import CATALOG
+    assert [r.name for r in f.references] == [n for n, (spec, _) in CATALOG.items()
+                                              if spec["type"] == "roughconductor"]
+    c = select.Config.from_settings({}, mats, 3)
+    assert (c.scene, c.reference.name, c.tolerance, c.spp, c.reference_spp, c.res,
+            c.repeats, c.seed) == ("point", "ggx-0.3", 2.0, 64, 512, 64, 5, 3)
+    assert select.Config.from_settings({}, [resolve("diffuse")], 0).reference.name == "diffuse"
+
+
+def test_settings_are_converted_to_the_fields_types():
+    mats = [resolve("lambert")]
+    c = select.Config.from_settings({"reference": "ggx-0.1", "tolerance": 3, "spp": 8}, mats, 0)
+    assert c.reference.name == "ggx-0.1" and c.tolerance == 3.0 and c.spp == 8
+    c = convergence.Config.from_settings({"strategies": {"lambert": ["mis"]}, "spp": [2, 4]},
+                                         mats, 0)
+    assert c.wanted(mats[0]) == ("mis",) and c.spp == (2, 4)
+    c = fit.Config.from_settings({"references": ["ggx-0.1", {"name": "mine", "bsdf": {
+        "type": "roughconductor", "alpha": 0.2}}]}, mats, 0)
+    assert [r.name for r in c.references] == ["ggx-0.1", "mine"]
+    assert c.portable_settings({"references": []})["references"][1] == {
+        "name": "mine", "bsdf": {"type": "roughconductor", "alpha": 0.2}}
+
+
+def spec_file(tmp_path, studies):
+    path = tmp_path / "s.toml"
+    path.write_text('name = "st"\nmaterials = ["lambert", "ggx-0.3"]\nscenes = ["point"]\n'
+                    f'checks = ["finite"]\n{studies}\n')
+    return str(path)
+
+
+@pytest.mark.parametrize("studies, name, needle", [
+    ("[studies.select]\ntolerance = -1", "studies.select.tolerance", "> 0"),
+    ("[studies.select]\ntolerence = 2.0", "studies.select.tolerence",
+     "one of the keys scene, reference, tolerance"),
+    ('[studies.convergence]\nres = "big"', "studies.convergence.res", "an integer"),
+    ('[studies.convergence]\nstrategies = ["lobe"]', "studies.convergence.strategies",
+     "ggx-0.3"),
+    ('[studies.fit]\nreferences = ["no-such-thing"]', "studies.fit.references",
+     "catalog name"),
+    ("[studies.dance]", "studies", "names from convergence, stability, fit, select"),
+    ('studies = ["dance"]', "studies", "names from convergence"),
+    ("studies = 3", "studies", "a list of study names"),
+])
+def test_bad_study_settings_are_one_line_spec_errors(tmp_path, studies, name, needle):
+    from brdfkit.errors import ParameterError
+    from brdfkit.report import load_spec
+    with pytest.raises(ParameterError) as info:
+        load_spec(spec_file(tmp_path, studies))
+    assert info.value.name == name and needle in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_study_lists_and_tables_normalise_to_settings(tmp_path):
+    from brdfkit.report import load_spec
+    spec = load_spec(spec_file(tmp_path, 'studies = ["fit", "select"]'))
+    assert spec["studies"] == {"fit": {}, "select": {}}
+    spec = load_spec(spec_file(tmp_path, '[studies.stability]\n[studies.select]\n'
+                                         'reference = "diffuse"\ntolerance = 3.0'))
+    assert spec["studies"] == {"stability": {}, "select": {
+        "reference": {"name": "diffuse", "bsdf": resolve("diffuse").spec}, "tolerance": 3.0}}
+    assert list(load_spec()["studies"]) == ["convergence", "stability", "fit", "select"]
+
+
+def test_a_changed_study_setting_changes_only_the_study_jobs_hash(tmp_path):
+    from brdfkit.report import jobs, load_spec
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    a = jobs.plan(load_spec(spec_file(tmp_path / "a", "[studies.select]\ntolerance = 2.0")))
+    b = jobs.plan(load_spec(spec_file(tmp_path / "b", "[studies.select]\ntolerance = 3.0")))
+    study = [(x["hash"], y["hash"]) for x, y in zip(a, b) if x["kind"] == "study"]
+    assert len(study) == 1 and study[0][0] != study[0][1]
+    assert [x["hash"] for x in a if x["kind"] != "study"] == \
+        [y["hash"] for y in b if y["kind"] != "study"]
+    assert next(x for x in b if x["kind"] == "study")["params"]["settings"] == {"tolerance": 3.0}
+
+
+def test_fit_passes_its_model_to_fit_one_and_a_bad_model_is_bad_input(monkeypatch):
+    from brdfkit.errors import ParameterError
+    seen = []
+
+    def fake(reference, max_theta, fit_kd, seed=0, model="phong"):
+        seen.append(model)
+        if model == "nope":
+            raise ParameterError("model", model, "a registered model")
+        return {"reference": reference.name, "converged": True}
+
+    monkeypatch.setattr(fit, "fit_one", fake)
+    data = fit.run(fit.Config(references=(resolve("ggx-0.1"),), model="blinnphong"))
+    assert seen == ["blinnphong"] and data["fits"][0]["reference"] == "ggx-0.1"
+    with pytest.raises(ParameterError, match="model.*lambert, phong, blinnphong"):
+        fit.run(fit.Config(references=(resolve("ggx-0.1"),), model="nope"))
+    assert seen == ["blinnphong"]           # refused by the config, before any fit
+
+
+def test_cli_study_fit_builds_its_config_with_model(monkeypatch, tmp_path, capsys):
+    got = []
+
+    def fake_run(config):
+        got.append(config)
+        return {"fits": [], "max_theta": config.max_theta, "fit_kd": config.fit_kd,
+                "failures": [], "errors": []}
+
+    monkeypatch.setattr(fit, "run", fake_run)
+    monkeypatch.setattr(fit, "figures", lambda data, out: {})
+    code, _ = run_cli(["study", "fit", "--model", "blinnphong", "--max-theta", "45", "--fit-kd",
+                       "--seed", "4", "--out", str(tmp_path / "f"), "ggx-0.1"], capsys)
+    assert code == 0
+    (c,) = got
+    assert (c.model, c.max_theta, c.fit_kd, c.seed) == ("blinnphong", 45.0, True, 4)
+    assert [r.name for r in c.references] == ["ggx-0.1"]
+    code, _ = run_cli(["study", "fit", "--out", str(tmp_path / "f"), "ggx-0.1"], capsys)
+    assert got[-1].model == "phong"
+
+
+def test_studies_do_not_import_the_report():
+    import subprocess
+    import sys
+    code = ("import sys\nimport brdfkit.studies as s\nfor n in s.NAMES:\n    s.module(n)\n"
+            "import brdfkit.studies.base\n"
+            "bad = [m for m in sys.modules if m.startswith('brdfkit.report')]\n"
+            "assert not bad, bad\nprint('ok')\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+def test_no_study_module_imports_the_report():
+    import ast
+
+    import brdfkit.studies
+    folder = os.path.dirname(brdfkit.studies.__file__)
+    offenders = []
+    for name in sorted(os.listdir(folder)):
+        if not name.endswith(".py"):
+            continue
+        tree = ast.parse(open(os.path.join(folder, name), encoding="utf-8").read())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                mod = "." * node.level + (node.module or "")
+                names = [mod] + [f"{mod}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            if any(n.startswith(("brdfkit.report", "..report", "...report")) or
+                   n in ("...report", "..report") or (n.startswith("..") and
+                                                      n.lstrip(".").startswith("report"))
+                   for n in names):
+                offenders.append(f"{name}:{node.lineno}")
+    assert offenders == []
+
+
+def test_the_report_has_a_page_for_every_study():
+    from brdfkit.report.study_pages import PAGES
+    from brdfkit.studies import MODULES, NAMES
+    assert set(PAGES) == set(NAMES) == set(MODULES)
+    for name, mod in MODULES.items():
+        assert callable(mod.run) and callable(mod.figures) and callable(mod.summary)
+        assert not hasattr(mod, "report") and not hasattr(mod, "html")
+    html = PAGES["select"]({"recommended": None, "candidates": [], "reference": "r<1>",
+                            "scene": "point", "tolerance": 2.0, "spp": 64}, ".")
+    assert "Study: model selection for r&lt;1&gt;" in html and "No candidate" in html
+
+
+def test_convergence_default_strategies_follow_the_tables_materials():
+    c = convergence.Config.from_settings({"materials": ["ggx-0.1", "phong-brdf"]},
+                                         [resolve("lambert")], 0)
+    assert [c.wanted(m) for m in c.materials] == [("mis",), ("lobe", "uniform")]

@@ -223,6 +223,7 @@ def _material_section(doc, m, slug, fig):
                                                level, "chi-square p-values"),
                         "chi-square p-values"))
     renders = _guard("renders of " + str(m["name"]), lambda: _renders_table(doc, m))
+    renders = _guard("pairing of " + str(m["name"]), lambda: _pairing(doc, m)) + renders
     bsdf = esc(json.dumps(m.get("bsdf"), default=str))
     result = m.get("result")
     badge = (f' <span class="{esc(result)}">{esc(RESULT_TEXT.get(result, result))}</span>'
@@ -234,7 +235,7 @@ def _material_section(doc, m, slug, fig):
 def _renders_table(doc, m):
     if not m.get("renders"):
         return ""
-    ref = doc["spec"].get("render", {}).get("reference")
+    ref = _reference_name(doc, m)
     heads, imgs, diffs, mets = [], [], [], []
     for scene, r in m["renders"].items():
         heads.append(f"<th>{esc(scene)}</th>")
@@ -262,29 +263,135 @@ def _renders_table(doc, m):
             mets.append("<td></td>")
     rows = f"<tr><th></th>{''.join(heads)}</tr><tr><th>render</th>{''.join(imgs)}</tr>"
     if ref:
-        rows += (f"<tr><th>difference to {esc(ref.get('name'))} (ΔE2000)</th>{''.join(diffs)}"
+        rows += (f"<tr><th>difference to {esc(ref)} (ΔE2000)</th>{''.join(diffs)}"
                  f"</tr><tr><th>metrics</th>{''.join(mets)}</tr>")
     return f'<table class="renders">{rows}</table>'
 
 
+def _reference_name(doc, m):
+    """The name of the material ``m`` is compared with, or None.  A results.json
+    from before pairs has no ``reference`` per material: every render was compared
+    with the spec's one ``[render] reference``."""
+    if "reference" in m:
+        return m.get("reference")
+    ref = (doc.get("spec") or {}).get("render", {}).get("reference")
+    return ref.get("name") if isinstance(ref, dict) else None
+
+
+def _reference_of(doc, m):
+    """The names of the materials that name ``m`` as their reference."""
+    if "reference_of" in m:
+        return list(m.get("reference_of") or [])
+    return [o.get("name") for o in doc.get("materials", [])
+            if isinstance(o, dict) and _reference_name(doc, o) == m.get("name")]
+
+
+def _link(doc, name):
+    """``name``, linked to its material section when it is one of the report's."""
+    slug = _slugs(doc).get(name)
+    return f'<a href="#m-{esc(slug)}">{esc(name)}</a>' if slug else esc(name)
+
+
+def _pairing(doc, m):
+    """What ``m`` is compared with, and whose reference it is."""
+    ref = _reference_name(doc, m)
+    of = _reference_of(doc, m)
+    others = [n for n in of if n != m.get("name")]
+    parts = []
+    if ref:
+        parts.append(f"compared with {_link(doc, ref)}")
+    if others:
+        parts.append("this is the reference of: " +
+                     ", ".join(_link(doc, n) for n in others))
+    if not parts:
+        parts.append("this is its own reference (not compared)" if of else "no reference")
+    return f'<p class="pairing">{"; ".join(parts)}.</p>'
+
+
+def _reference_records(doc):
+    """``references`` as a list of records (a dict keyed by scene before pairs)."""
+    refs = doc.get("references") or []
+    if isinstance(refs, dict):
+        return [{"scene": s, **r} for s, r in refs.items() if isinstance(r, dict)]
+    return [r for r in refs if isinstance(r, dict)]
+
+
 def _references(doc):
-    if not doc.get("references"):
+    recs = _reference_records(doc)
+    if not recs:
         return ""
-    cells = "".join(f'<td><img src="{esc(r.get("png"))}" alt="reference in {esc(s)}"><br>'
-                    f'{esc(s)}</td>' if r.get("status") == "ok" else
-                    f'<td class="error">{esc(s)}: {esc(r.get("status"))}</td>'
-                    for s, r in doc["references"].items())
-    any_ref = next(iter(doc["references"].values()))
-    return (f'<h2 id="references">Reference: {esc(any_ref.get("material"))} at '
-            f'{esc(any_ref.get("spp"))} spp</h2><table class="renders"><tr>{cells}</tr></table>')
+    scenes = list(dict.fromkeys(str(r.get("scene")) for r in recs))
+    rows = {}                        # (name, BSDF) -> {scene: record}: a row per reference
+    for r in recs:
+        key = (str(r.get("material")), json.dumps(r.get("bsdf"), sort_keys=True, default=str))
+        rows.setdefault(key, {})[str(r.get("scene"))] = r
+    body = []
+    for (name, _), by_scene in rows.items():
+        first = next(iter(by_scene.values()))
+        of = first.get("reference_of")
+        if of is None:
+            of = [o.get("name") for o in doc.get("materials", [])
+                  if isinstance(o, dict) and _reference_name(doc, o) == name]
+        note = (f'<br><small>reference of: {", ".join(_link(doc, n) for n in of)}</small>'
+                if of else "")
+        cells = []
+        for s in scenes:
+            r = by_scene.get(s)
+            if r is None:
+                cells.append("<td></td>")
+            elif r.get("status") == "ok":
+                cells.append(f'<td><img src="{esc(r.get("png"))}" alt="{esc(name)} in '
+                             f'{esc(s)}"></td>')
+            else:
+                cells.append(f'<td class="error">{esc(r.get("status"))}</td>')
+        body.append(f"<tr><th>{_link(doc, name)}{note}</th>{''.join(cells)}</tr>")
+    spp = ", ".join(dict.fromkeys(str(r.get("spp")) for r in recs))
+    title = (f"Reference: {esc(next(iter(rows))[0])}" if len(rows) == 1 else
+             f"References ({len(rows)})")
+    head = "".join(f"<th>{esc(s)}</th>" for s in scenes)
+    return (f'<h2 id="references">{title} at {esc(spp)} spp</h2><table class="renders">'
+            f'<tr><th>reference</th>{head}</tr>{"".join(body)}</table>')
+
+
+def _pairs(doc):
+    """A compact table: material | reference | mean ΔE2000 per scene."""
+    mats = [m for m in doc.get("materials", []) if isinstance(m, dict) and
+            _reference_name(doc, m)]
+    if not mats:
+        return ""
+    scenes = [str(s) for s in (doc.get("spec") or {}).get("scenes") or []]
+    for m in mats:
+        scenes += [s for s in (m.get("renders") or {}) if s not in scenes]
+    rows = []
+    for m in mats:
+        cells = []
+        for s in scenes:
+            r = (m.get("renders") or {}).get(s)
+            if not isinstance(r, dict):
+                cells.append(f'<td class="num">{num(None)}</td>')
+            elif r.get("status") != "ok":
+                cells.append(f'<td class="error">{esc(r.get("status"))}</td>')
+            else:
+                met = r.get("metrics") or {}
+                cells.append(f'<td class="num">{num(met.get("delta_e2000_mean"), ".2f")}</td>')
+        rows.append(f"<tr><th>{_link(doc, m.get('name'))}</th>"
+                    f"<td>{_link(doc, _reference_name(doc, m))}</td>{''.join(cells)}</tr>")
+    head = "".join(f"<th>{esc(s)}</th>" for s in scenes)
+    return ('<h2 id="pairs">Pairs: each material against its reference</h2>'
+            '<p class="note">Mean CIEDE2000 colour difference (ΔE2000) of each material\'s '
+            'render to its reference\'s converged render, per scene (spec '
+            '<code>[references]</code>, else <code>[render] reference</code>); 0 is '
+            'identical, larger is further apart.</p>'
+            f'<table><tr><th>material</th><th>reference</th>{head}</tr>{"".join(rows)}'
+            '</table>')
 
 
 def _studies(doc, out):
-    from ..studies import STUDY_HTML
+    from .study_pages import PAGES
     parts = []
     for name, data in doc.get("studies", {}).items():
-        if name in STUDY_HTML and data.get("status", "ok") == "ok":
-            parts.append(_guard(f"study {name}", lambda: STUDY_HTML[name](data, out)))
+        if name in PAGES and data.get("status", "ok") == "ok":
+            parts.append(_guard(f"study {name}", lambda: PAGES[name](data, out)))
         else:
             parts.append(f"<h2>Study {esc(name)}</h2><p class='error'>"
                          f"{esc(data.get('status'))} (see the errors above)</p>")
@@ -353,7 +460,8 @@ def write_html(out):
             intro=_guard("introduction", lambda: _intro(doc)),
             summary=_guard("summary", lambda: _summary_table(doc, slugs)),
             failures=_guard("errors", lambda: _failures(doc)),
-            materials=_guard("references", lambda: _references(doc)) + sections,
+            materials=_guard("pairs", lambda: _pairs(doc)) +
+            _guard("references", lambda: _references(doc)) + sections,
             studies=_guard("studies", lambda: _studies(doc, out)),
             environment=_guard("environment", lambda: _environment(doc)))
     atomic_write_text(os.path.join(out, "index.html"), page)

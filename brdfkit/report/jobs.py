@@ -7,11 +7,11 @@ A job is a plain dict (so that it pickles to any executor)::
      "hash": sha256 of kind, params, the dependencies' hashes and brdfkit's version}
 
 Everything a job's result depends on is in ``params`` (material specs, the scene
-file's text, settings, seeds, variant, and the spec's plugin files: name, path,
-SHA-256 and source), so an unchanged job has an unchanged hash and a rerun finds it
-in ``jobs/<hash>/result.json``; a changed plugin file changes every hash.  A job writes its files
-into a temporary folder that is renamed to ``jobs/<hash>/`` when it is complete:
-no half-written job survives a crash.  A failed job writes nothing (it is run
+file's text, settings (a study's ``[studies.NAME]`` table too), seeds, variant, and
+the spec's plugin files: name, path, SHA-256 and source), so an unchanged job has an
+unchanged hash and a rerun finds it in ``jobs/<hash>/result.json``; a changed plugin
+file changes every hash.  A job writes its files into a temporary folder that is
+renamed to ``jobs/<hash>/`` when it is complete: no half-written job survives a crash.  A failed job writes nothing (it is run
 again next time); its error and traceback go into the report.
 
 A cache is verified, not trusted: a finished job's folder holds ``manifest.json``
@@ -74,14 +74,26 @@ def plan(spec):
 
     shares = significance_shares(spec["checks"], spec["tolerances"]["significance"])
     r = spec["render"]
-    refs = {}
-    if r["reference"] is not None:
+    # One reference job per distinct reference (by BSDF, not name) and scene; each
+    # material's renders depend on its own reference's (see spec.reference_of).
+    from .spec import reference_of
+    ref_key = {}                       # material name -> key of its reference, or None
+    refs = {}                          # (key, scene) -> reference job hash
+    for m in spec["materials"]:
+        ref = reference_of(spec, m)
+        if ref is None:
+            ref_key[m.name] = None
+            continue
+        key = json.dumps(ref.spec, sort_keys=True, default=str)
+        ref_key[m.name] = key
+        if any(k == key for k, _ in refs):
+            continue
         for scene in spec["scenes"]:
-            job = job_("reference", f"reference {r['reference'].name} in {scene}",
-                       {"variant": variant, "material": _material_params(r["reference"]),
+            job = job_("reference", f"reference {ref.name} in {scene}",
+                       {"variant": variant, "material": _material_params(ref),
                         "scene": _scene_params(scene), "spp": r["reference_spp"],
                         "res": r["res"], "seed": seeds[0]})
-            refs[scene] = job["hash"]
+            refs[key, scene] = job["hash"]
             jobs.append(job)
     for m in spec["materials"]:
         mp = _material_params(m)
@@ -93,14 +105,18 @@ def plan(spec):
         jobs.append(job_("profile", f"lobes of {m.name}", {"variant": variant,
                                                            "material": mp}))
         for scene in spec["scenes"]:
-            deps = [refs[scene]] if scene in refs else []
+            key = (ref_key[m.name], scene)
+            deps = [refs[key]] if key in refs else []
             jobs.append(job_("render", f"{m.name} in {scene}",
                              {"variant": variant, "material": mp,
                               "scene": _scene_params(scene), "spp": r["spp"],
                               "res": r["res"], "seed": seeds[0]}, deps))
-    for study in spec["studies"]:
+    studies = spec["studies"]
+    if not isinstance(studies, dict):          # a list of names: the default settings
+        studies = {s: {} for s in studies}
+    for study, settings in studies.items():
         jobs.append(job_("study", f"study {study}",
-                         {"variant": variant, "study": study,
+                         {"variant": variant, "study": study, "settings": settings,
                           "materials": [_material_params(m) for m in spec["materials"]],
                           "seed": seeds[0]}))
     return jobs
@@ -286,17 +302,30 @@ def _run_render(job, tmp, out):
             "metrics": None}
     if job["deps"]:
         ref = read_exr(os.path.join(out, "jobs", job["deps"][0], "image.exr"))
-        data["metrics"] = compare_to_reference(res.image, ref,
-                                               f"{p['material']['name']} vs reference", tmp)
+        data["metrics"] = compare_to_reference(
+            res.image, ref, f"{p['material']['name']} vs {_reference_name(out, job)}", tmp)
         files["difference"] = "difference.png"
     return data, files
 
 
+def _reference_name(out, job):
+    """The material name of a render job's reference (from its result), for labels."""
+    try:
+        with open(result_path(out, job["deps"][0]), encoding="utf-8") as f:
+            return str(json.load(f)["data"]["material"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return "reference"
+
+
 def _run_study(job, tmp, out):
-    from ..studies import STUDIES
+    from ..studies import module
     p = job["params"]
+    mod = module(p["study"])
     mats = [_material(m) for m in p["materials"]]
-    return STUDIES[p["study"]](mats, out_dir=tmp, seed=p["seed"])
+    cfg = mod.Config.from_settings(p.get("settings", {}), mats, p["seed"],
+                                   prefix=f"studies.{p['study']}")
+    data = mod.run(cfg)
+    return data, mod.figures(data, tmp)
 
 
 RUNNERS = {"check": _run_check, "profile": _run_profile, "reference": _run_reference,

@@ -4,6 +4,13 @@ Every path in ``results.json`` is relative to the report folder.  Fields that
 vary from run to run (timings, the date, cache counts) are the ``run`` block and
 the keys in :data:`VOLATILE`; everything else is identical for identical specs
 and seeds, whichever executor ran the jobs.
+
+Pairs (spec ``[references]``): each material record has ``reference`` (the name
+of the material its renders are compared with, or null) and ``reference_of``
+(the materials that name it as their reference); ``references`` is a list of one
+record per reference and scene: ``{"material", "bsdf", "scene", "spp",
+"reference_of", "status", "exr", "png", "render"}``.  (Before pairs it was a dict
+keyed by scene, for one reference; the page still reads that.)
 """
 
 import csv
@@ -14,6 +21,7 @@ import platform
 import subprocess
 
 from ..io import atomic_write_json, atomic_write_text
+from .spec import reference_of
 
 VOLATILE = {"seconds", "compile_seconds", "samples_per_second", "run"}
 
@@ -69,6 +77,8 @@ def _spec_json(spec):
     r["reference"] = None if r["reference"] is None else {"name": r["reference"].name,
                                                          "bsdf": r["reference"].spec}
     out["render"] = r
+    out["references"] = {name: None if ref is None else {"name": ref.name, "bsdf": ref.spec}
+                         for name, ref in (spec.get("references") or {}).items()}
     return out
 
 
@@ -108,6 +118,11 @@ def outcome(doc):
     return "ok"
 
 
+def _bsdf_key(bsdf):
+    import json
+    return json.dumps(bsdf, sort_keys=True, default=str)
+
+
 def assemble(spec, job_list, results):
     """The results document (without the ``run`` block)."""
     by_kind = {}
@@ -117,6 +132,15 @@ def assemble(spec, job_list, results):
     materials = {m.name: {"name": m.name, "bsdf": m.spec, "checks": {}, "profile": None,
                           "renders": {}, "expected_failures": expected.get(m.name, [])}
                  for m in spec["materials"]}
+    # "reference": the material compared with (None: no comparison, or itself);
+    # "reference_of": the materials whose [references] / [render] reference names it.
+    configured = spec.get("references") or {m.name: spec["render"].get("reference")
+                                            for m in spec["materials"]}
+    for m in spec["materials"]:
+        ref = reference_of(spec, m)
+        materials[m.name]["reference"] = None if ref is None else ref.name
+        materials[m.name]["reference_of"] = [n for n, r in configured.items()
+                                             if r is not None and r.name == m.name]
     failures, summary = [], []
     for job, res in (pair for pairs in by_kind.values() for pair in pairs):
         if res is None:
@@ -148,14 +172,22 @@ def assemble(spec, job_list, results):
     for job, res in by_kind.get("profile", []):
         if res is not None and res["status"] == "ok":
             materials[job["params"]["material"]["name"]]["profile"] = res["data"]
-    references = {}
+    # One record per reference and scene; "reference_of": the materials compared with it.
+    compared = {}                          # BSDF key -> names of the materials compared
+    for m in spec["materials"]:
+        ref = reference_of(spec, m)
+        if ref is not None:
+            compared.setdefault(_bsdf_key(ref.spec), []).append(m.name)
+    references = []
     for job, res in by_kind.get("reference", []):
-        scene = job["params"]["scene"]["scene"]
-        references[scene] = {"material": job["params"]["material"]["name"],
-                             "spp": job["params"]["spp"],
-                             "status": "not run" if res is None else res["status"],
-                             **(res["files"] if res is not None and res["status"] == "ok"
-                                else {})}
+        mp = job["params"]["material"]
+        references.append({"material": mp["name"], "bsdf": mp["spec"],
+                           "scene": job["params"]["scene"]["scene"],
+                           "spp": job["params"]["spp"],
+                           "reference_of": compared.get(_bsdf_key(mp["spec"]), []),
+                           "status": "not run" if res is None else res["status"],
+                           **(res["files"] if res is not None and res["status"] == "ok"
+                              else {})})
     for job, res in by_kind.get("render", []):
         p = job["params"]
         scene = p["scene"]["scene"]
@@ -221,10 +253,10 @@ def write_csvs(doc, out):
         for scene, r in m["renders"].items():
             if r["status"] == "ok":
                 met = r.get("metrics") or {}
-                rows.append((m["name"], scene, *[met.get(k) for k in keys], r["seconds"],
-                             r["compile_seconds"]))
+                rows.append((m["name"], scene, m.get("reference") or "",
+                             *[met.get(k) for k in keys], r["seconds"], r["compile_seconds"]))
     atomic_write_text(os.path.join(out, "renders.csv"), _csv(
-        rows, ["material", "scene", *keys, "seconds", "compile_seconds"]))
+        rows, ["material", "scene", "reference", *keys, "seconds", "compile_seconds"]))
 
 
 def write_results(spec, job_list, results, stats, out, wall, partial=False):

@@ -42,6 +42,12 @@ def _failed(job, error, traceback=""):
             "status": "failed", "seconds": 0.0, "error": error, "traceback": traceback}
 
 
+#: Submission order by kind (stable within a kind): the long study jobs first, then the
+#: references the renders wait for, so that the pool is not left with one long job at
+#: the end (longest-processing-time-first scheduling, by kind).
+SUBMIT_ORDER = ("study", "reference", "check", "profile", "render")
+
+
 def execute(job_list, out, executor, progress=True, interrupt_after=None, warn_=warn):
     """Run the jobs not cached in ``out``; returns ``{hash: result}`` and stats.
 
@@ -60,6 +66,8 @@ def execute(job_list, out, executor, progress=True, interrupt_after=None, warn_=
             else:
                 waiting.append(job)
         bar = _progress(len(job_list), stats["cached"], progress)
+        waiting.sort(key=lambda j: SUBMIT_ORDER.index(j["kind"])
+                     if j["kind"] in SUBMIT_ORDER else len(SUBMIT_ORDER))
         while waiting or running:
             still = []
             for job in waiting:

@@ -9,7 +9,7 @@ Keys (all optional but ``materials``; defaults from the shipped ``default.toml``
     materials = ["lambert", {name = "sharp", bsdf = {type = "phong", exponent = 500}}]
     scenes = ["directional", "point"]  # names or XML paths
     checks = ["energy", "reciprocity", "sampling", "finite"]
-    studies = []                       # study names (see brdfkit.studies)
+    studies = ["fit", "select"]        # study names, or [studies.NAME] tables (below)
     [expected_failures]                # checks a material fails by design (like xfail)
     "phong-lighting" = ["reciprocity"]
     [render]
@@ -17,6 +17,10 @@ Keys (all optional but ``materials``; defaults from the shipped ``default.toml``
     res = 128
     reference = "ggx-0.1"              # compared against in every scene ("" for none)
     reference_spp = 1024
+    [references]                       # per material, overrides [render] reference
+    "lambert" = "orennayar-0.3"
+    "phong-normalized" = "ggx-0.1"
+    "sharp" = ""                       # no comparison
     [tolerances]
     significance = 0.01
 
@@ -46,6 +50,51 @@ name.  The shipped defaults' table (``phong-lighting`` is non-reciprocal by
 design) applies to those of its materials a spec has, by name; a spec's own
 table adds to it and overrides it per material (``"phong-lighting" = []`` expects
 nothing).
+
+``studies`` is a list of study names (:data:`brdfkit.studies.NAMES`: convergence,
+stability, fit, select), each run with the report's defaults, or a table of tables,
+one per study to run, holding its settings::
+
+    [studies.select]
+    scene = "point"
+    tolerance = 2.0
+    [studies.stability]                # no keys: the report's defaults
+
+A table's keys are the fields of the study's ``Config`` (:mod:`brdfkit.studies`;
+any other key is an error naming it), with values of the fields' types (lists for
+tuples; a material as in ``materials``: a string or a ``{name, bsdf}`` table):
+
+* ``convergence``: ``scene`` ("ambient"), ``materials`` (the report's), ``strategies``
+  (a list for every material, or a table ``{material name = [...]}``; default per
+  material: ``["lobe", "uniform"]`` for the phong and lambert plugins, ``["mis"]``
+  otherwise), ``spp`` ([8, 16, 32, 64, 128]), ``res`` (64), ``reference_spp``
+  (2048), ``seed``;
+* ``stability``: ``models`` (every one of ``stability.MODELS``), ``exponents``,
+  ``roughness``, ``angles``, ``variants`` (["llvm_ad_rgb"]), ``plugin_variants``
+  (["llvm_ad_spectral"]: the Phong models on a 4 x 4 sub-grid), ``samples``,
+  ``chi2_samples``, ``chi2_res``, ``significance``, ``seed``;
+* ``fit``: ``references`` (the report's microfacet materials, else the catalog's),
+  ``max_theta`` (60), ``fit_kd`` (false), ``model`` ("phong"), ``seed``;
+* ``select``: ``scene`` ("point"), ``reference`` (the report's first microfacet
+  material, else its first), ``tolerance`` (2.0, mean ΔE2000), ``spp`` (64),
+  ``reference_spp`` (512), ``res`` (64), ``repeats`` (5), ``seed``.
+
+``seed`` defaults to the spec's first seed.  Every table is checked at load (by
+building the study's configuration against the spec's materials): a bad value is a
+spec error naming ``studies.NAME.key``.  A study's settings go into its job's hash:
+a changed setting recomputes the study.
+
+``[references]`` pairs materials: it maps a material name (one of the spec's) to
+the material its renders are compared with (difference image and metrics against
+that material's converged render, ``reference_spp``), written like any material;
+a value that is one of the spec's material names is that material.  ``""`` means
+no comparison; materials without an entry use ``[render] reference`` (which may
+also name one of the spec's materials).  A material whose reference is itself is
+not compared (its page section says whose reference it is).  Each distinct
+reference (by BSDF, not by name) is rendered once per scene.  The defaults'
+table applies to those of its materials a spec has, by name; a spec's own table
+adds to it and overrides it per material.  The checked spec's ``references`` is
+``{material name: Material or None}`` for every material (see :func:`reference_of`).
 """
 
 import copy
@@ -69,7 +118,7 @@ REPORT_VARIANTS = tuple(v for v in SUPPORTED_VARIANTS if not v.startswith("scala
 DEFAULT_SPEC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                             "data", "default.toml")
 KNOWN = {"name", "variant", "plugins", "seeds", "materials", "scenes", "checks", "studies",
-         "render", "tolerances", "expected_failures"}
+         "render", "tolerances", "expected_failures", "references"}
 
 
 def _defaults():
@@ -110,6 +159,8 @@ def check_spec(user, text="", default_name="report", base_dir=None, extra_plugin
     spec.setdefault("plugins", [])
     default_xfail = spec.pop("expected_failures", {})
     spec["expected_failures"] = user.get("expected_failures", {})
+    default_refs = spec.pop("references", {})
+    spec["references"] = user.get("references", {})
     for key in ("variant", "plugins", "seeds", "materials", "scenes", "checks", "studies"):
         if key in user:
             spec[key] = user[key]
@@ -122,7 +173,7 @@ def check_spec(user, text="", default_name="report", base_dir=None, extra_plugin
             raise ParameterError(f"{table}.{bad[0]}", extra[bad[0]],
                                  f"one of the keys {', '.join(spec[table])}")
         spec[table].update(extra)
-    _validate(spec, base_dir, extra_plugins, default_xfail)
+    _validate(spec, base_dir, extra_plugins, default_xfail, default_refs)
     spec["text"] = text
     return spec
 
@@ -159,8 +210,8 @@ def _probe(spec):
     from ..materials import check_bsdf_type
     from ..plugins import ensure_imported
     from .jobs import ensure_variant
-    bare = [m for m in spec["materials"] + [spec["render"]["reference"]]
-            if m is not None and m.plugin_name]
+    bare = [m for m in spec["materials"] + [spec["render"]["reference"]] +
+            list(spec.get("references", {}).values()) if m is not None and m.plugin_name]
     if not spec["plugins"] and not bare:
         return
     try:
@@ -170,6 +221,33 @@ def _probe(spec):
     ensure_imported(spec["plugins"], param="plugins")
     for m in bare:
         check_bsdf_type(m.spec["type"], m.name, plugin_name=True)
+
+
+def _studies(spec, base_dir=None):
+    """Normalise ``studies`` to ``{name: settings}`` and check every study's settings by
+    building its ``Config`` against the spec's materials (a bad value is a spec error
+    naming ``studies.NAME.key``, before any work).  Material settings are stored as
+    self-contained ``{name, bsdf}`` tables, so that jobs resolve them anywhere."""
+    from ..studies import NAMES, module
+    given = spec["studies"]
+    if isinstance(given, list):
+        for s in given:
+            if not isinstance(s, str):
+                raise ParameterError("studies", s, "names from " + ", ".join(NAMES))
+        given = {s: {} for s in given}
+    elif not isinstance(given, dict):
+        raise ParameterError("studies", given, "a list of study names or [studies.NAME] "
+                                               "tables of settings")
+    out = {}
+    for name, settings in given.items():
+        if name not in NAMES:
+            raise ParameterError("studies", name, "names from " + ", ".join(NAMES))
+        if not isinstance(settings, dict):
+            raise ParameterError(f"studies.{name}", settings, "a table of the study's settings")
+        cfg = module(name).Config.from_settings(settings, spec["materials"], spec["seeds"][0],
+                                                prefix=f"studies.{name}", base_dir=base_dir)
+        out[name] = cfg.portable_settings(settings)
+    spec["studies"] = out
 
 
 def check_name(name):
@@ -209,8 +287,79 @@ def _expected_failures(spec, default):
     spec["expected_failures"] = {k: v for k, v in out.items() if v}
 
 
-def _validate(spec, base_dir=None, extra_plugins=(), default_xfail=None):
-    from ..studies import STUDIES
+def _spec_key(material):
+    import json
+    return json.dumps(material.spec, sort_keys=True, default=str)
+
+
+def _references(spec, default, base_dir=None):
+    """Resolve ``[references]`` (after ``[render] reference``) into ``spec["references"]``:
+    ``{material name: Material or None}`` for every material, in order: its entry in
+    the spec's table, else in the defaults' table, else ``[render] reference`` (None:
+    no comparison).  A value naming one of the spec's materials is that material; a
+    reference with the same BSDF as a spec material (or as another reference) is that
+    Material object, so that equal references share their renders."""
+    mats = {m.name: m for m in spec["materials"]}
+    table = spec["references"]
+    if not isinstance(table, dict):
+        raise ParameterError("references", table,
+                             'a table {"material name" = "reference material"}')
+    chosen = {}
+    for name, value in default.items():           # the defaults: for materials present
+        if name in mats and isinstance(value, str):
+            chosen[name] = (value, os.path.dirname(DEFAULT_SPEC))
+    for name, value in table.items():
+        if name not in mats:
+            raise ParameterError(f"references.{name}", value,
+                                 "keyed by one of the spec's material names: " +
+                                 ", ".join(sorted(mats)))
+        if not isinstance(value, str):
+            raise ParameterError(f"references.{name}", value,
+                                 "a material written as a string (one of the spec's "
+                                 "material names, a catalog or plugin name, inline JSON or "
+                                 'FILE.xml), or "" for no comparison')
+        chosen[name] = (value, base_dir)
+    pool = list(spec["materials"])
+
+    def canonical(m):
+        if m is None:
+            return None
+        key = _spec_key(m)
+        for other in pool:
+            if _spec_key(other) == key:
+                return other
+        pool.append(m)
+        return m
+
+    r = spec["render"]
+    r["reference"] = canonical(r["reference"])
+    out = {}
+    for m in spec["materials"]:
+        ref = r["reference"]
+        if m.name in chosen:
+            value, where = chosen[m.name]
+            if value in mats:
+                ref = mats[value]
+            elif not value:
+                ref = None
+            else:
+                try:
+                    ref = canonical(_material(value, where))
+                except ParameterError as exc:
+                    raise ParameterError(f"references.{m.name}", value, exc.allowed) from None
+        out[m.name] = ref
+    check_distinct_names(pool, "references")
+    spec["references"] = out
+
+
+def reference_of(spec, material):
+    """The Material that ``material``'s renders are compared with, or None (none, or
+    the material is its own reference)."""
+    ref = spec.get("references", {}).get(material.name, spec["render"]["reference"])
+    return None if ref is None or ref.name == material.name else ref
+
+
+def _validate(spec, base_dir=None, extra_plugins=(), default_xfail=None, default_refs=None):
     from ..validate import CHECKS
     from .. import scenes
     check_name(spec["name"])
@@ -233,9 +382,7 @@ def _validate(spec, base_dir=None, extra_plugins=(), default_xfail=None):
     for c in spec["checks"]:
         if c not in CHECKS:
             raise ParameterError("checks", c, "names from " + ", ".join(CHECKS))
-    for s in spec["studies"]:
-        if s not in STUDIES:
-            raise ParameterError("studies", s, "names from " + (", ".join(STUDIES) or "(none yet)"))
+    _studies(spec, base_dir)
     r = spec["render"]
     if not isinstance(r["spp"], int) or not 1 <= r["spp"] <= MAX_SPP:
         raise ParameterError("render.spp", r["spp"], f"an integer in [1, {MAX_SPP}]")
@@ -244,7 +391,11 @@ def _validate(spec, base_dir=None, extra_plugins=(), default_xfail=None):
     if not isinstance(r["reference_spp"], int) or not 1 <= r["reference_spp"] <= MAX_SPP:
         raise ParameterError("render.reference_spp", r["reference_spp"],
                              f"an integer in [1, {MAX_SPP}]")
-    r["reference"] = _material(r["reference"], base_dir) if r.get("reference") else None
+    own = {m.name: m for m in spec["materials"]}
+    ref = r.get("reference")
+    r["reference"] = (own[ref] if isinstance(ref, str) and ref in own else
+                      _material(ref, base_dir)) if ref else None
+    _references(spec, default_refs or {}, base_dir)
     sig = spec["tolerances"]["significance"]
     if not isinstance(sig, (int, float)) or not 0 < sig < 1:
         raise ParameterError("tolerances.significance", sig, "a probability in (0, 1)")

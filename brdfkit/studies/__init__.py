@@ -3,37 +3,55 @@
 * :mod:`.convergence`: speed against accuracy, per material and sampling strategy;
 * :mod:`.stability`: where methods fail (non-finite, energy gain, sampling
   rejected, variance blow-up) over exponent, roughness, incident angle, variant;
-* :mod:`.fit`: normalised Phong fitted to a physical reference by Dr.Jit AD;
+* :mod:`.fit`: an empirical model (normalised Phong by default) fitted to a physical
+  reference by Dr.Jit AD;
 * :mod:`.select`: the least model a scene needs within a colour tolerance.
 
-Each study module has ``run(...)`` (library; returns a JSON-able dict),
-``figures(data, out)`` (plots; returns ``{name: relative path}``), ``summary(data)``
-(lines for the terminal), ``report(materials,
-out_dir, seed)`` (a report job: returns ``(data, files)``) and ``html(data, out)``
-(its report section).  :data:`STUDIES` and :data:`STUDY_HTML` dispatch by name.
+Every study module has the same small interface:
+
+* ``Config``: a dataclass (:class:`.base.StudyConfig`) of the study's typed settings
+  with defaults; ``Config(...).check(prefix)`` raises
+  :class:`~brdfkit.errors.ParameterError` naming the parameter for a bad value, and
+  ``Config.from_settings(settings, materials, seed)`` builds the configuration a report
+  runs from its spec's table ``[studies.NAME]``, filling what the table leaves out
+  from the report's materials;
+* ``run(config)``: the study; returns a JSON-able dict;
+* ``figures(data, out)``: its plots, written into ``out``; returns ``{name: relative
+  path}``;
+* ``summary(data)``: lines for the terminal;
+* ``failures(data)`` (``fit`` only): what the study found failed, one line each.
+
+The command line (``brdfkit study NAME``) builds a ``Config`` from its arguments;
+a report job builds it with ``from_settings``.  A study's HTML section belongs to the
+report (:mod:`brdfkit.report.study_pages`): no study imports :mod:`brdfkit.report`.
+:data:`MODULES` maps each of :data:`NAMES` to its module (imported on first use).
 """
 
 import importlib
+from collections.abc import Mapping
 
 NAMES = ("convergence", "stability", "fit", "select")
 
 
 def module(name):
+    """The study module called ``name`` (one of :data:`NAMES`)."""
+    if name not in NAMES:
+        raise KeyError(name)
     return importlib.import_module(f"{__name__}.{name}")
 
 
-class _Registry(dict):
-    def __init__(self, attr):
-        super().__init__()
-        self.attr = attr
-        for n in NAMES:
-            self[n] = None
+class _Modules(Mapping):
+    """``{name: module}`` over :data:`NAMES`, each module imported on first use."""
 
     def __getitem__(self, name):
-        return getattr(module(name), self.attr)
+        return module(name)
+
+    def __iter__(self):
+        return iter(NAMES)
+
+    def __len__(self):
+        return len(NAMES)
 
 
-#: ``{name: report(materials, out_dir, seed) -> (data, files)}``
-STUDIES = _Registry("report")
-#: ``{name: html(data, out) -> str}``
-STUDY_HTML = _Registry("html")
+#: ``{name: study module}``
+MODULES = _Modules()

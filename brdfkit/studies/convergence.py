@@ -3,8 +3,10 @@ spp and of wall time, per material and sampling strategy.
 
 Strategies (names as printed and in JSON):
 
-* ``lobe`` / ``cosine`` / ``uniform``: the plugins' own ``sampling`` parameter
-  (``lobe`` is Phong's ``mixture``, Lambert's ``cosine``), rendered with MIS;
+* ``lobe`` / ``cosine`` / ``uniform``: the plugins' own sampling, as each model's
+  registry entry (:mod:`brdfkit.models`) maps them to its parameters (``lobe`` is
+  Phong's and Blinn-Phong's ``mixture``, Lambert's and Oren-Nayar's ``cosine``),
+  rendered with MIS;
 * ``emitter``, ``bsdf``, ``mis``: Mitsuba's ``direct`` integrator with emitter
   samples only, BSDF samples only, or both (MIS), for any material.
 
@@ -19,16 +21,21 @@ BSDF-only sampling cannot hit a delta light (point, spot, directional): use the
 ``ambient`` or ``furnace`` scene to compare it.
 """
 
+import dataclasses
 import os
+from typing import Dict, Optional, Tuple, Union
 
 import numpy as np
 
-from .. import metrics
+from .. import metrics, models
 from ..errors import ParameterError
-from ..render import render
+from ..materials import Material
+from ..render import MAX_SPP, RES_RANGE, render
+from .base import StudyConfig, check_int, check_scene
 
-PLUGIN_STRATEGIES = {"phong": {"lobe": "mixture", "cosine": "cosine", "uniform": "uniform"},
-                     "lambert": {"lobe": "cosine", "cosine": "cosine", "uniform": "uniform"}}
+#: ``{plugin: {strategy: {parameter: value}}}``: the plugins that take their own
+#: sampling strategy, from the model registry (:mod:`brdfkit.models`).
+PLUGIN_STRATEGIES = models.strategies()
 INTEGRATORS = {"emitter": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0},
                "bsdf": {"type": "direct", "emitter_samples": 0, "bsdf_samples": 1},
                "mis": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 1}}
@@ -42,19 +49,23 @@ def strategies_for(material, wanted=None):
     Raises ParameterError for an unknown strategy name, and when none of ``wanted``
     applies to the material (the study would have nothing to measure for it)."""
     kind = material.kind if hasattr(material, "kind") else material.spec.get("type")
-    names = [s for s in (wanted or ALL) if s in INTEGRATORS or kind in PLUGIN_STRATEGIES]
+    names = list(wanted or ALL)
     if wanted:
         unknown = [s for s in wanted if s not in ALL]
         if unknown:
             raise ParameterError("--strategies", unknown[0], "names from " + ", ".join(ALL))
-    if kind == "lambert" and wanted is None:
-        names = [s for s in names if s != "lobe"]      # lobe == cosine for Lambert
+    own = PLUGIN_STRATEGIES.get(kind, {})
+    names = [s for s in names if s in INTEGRATORS or s in own]
+    if wanted is None:          # a strategy equal to a later one (Lambert's lobe = cosine)
+        names = [s for i, s in enumerate(names) if s in INTEGRATORS or
+                 all(own[s] != own.get(t) for t in names[i + 1:])]
     if not names:
-        own = ", ".join(s for s in ALL if s not in INTEGRATORS)
+        plugins = ", ".join(sorted(PLUGIN_STRATEGIES))
         raise ParameterError("--strategies", list(wanted or ()),
                              f"strategies that apply to {material.name} (a {kind}): "
-                             f"{own} are the phong and lambert plugins' own sampling, "
-                             f"so only {', '.join(INTEGRATORS)} apply to it")
+                             f"lobe, cosine and uniform are the own sampling of the "
+                             f"plugins {plugins}, so only {', '.join(INTEGRATORS)} apply "
+                             f"to it")
     return names
 
 
@@ -62,8 +73,9 @@ def _variant(material, strategy):
     """(material, integrator dict or None) for a strategy."""
     if strategy in INTEGRATORS:
         return material, INTEGRATORS[strategy]
-    return (material.with_string("sampling", PLUGIN_STRATEGIES[material.kind][strategy]),
-            INTEGRATORS["mis"])
+    for name, value in PLUGIN_STRATEGIES[material.kind][strategy].items():
+        material = material.with_string(name, value)
+    return material, INTEGRATORS["mis"]
 
 
 def slope(spp, relmse):
@@ -97,23 +109,78 @@ def pareto_front(series):
             for k in pareto([(p[0], p[1]) for p in pts])]
 
 
-def run(scene, materials, strategies=None, spp=DEFAULT_SPP, res=64, reference_spp=4096,
-        seed=0):
-    """The convergence study; returns ``{"scene", "series": [...], "pareto": [...],
-    "errors": [...]}``.  A material whose renders raise fails alone: it is listed in
-    ``errors`` (material, error, traceback) and the others are measured."""
+@dataclasses.dataclass
+class Config(StudyConfig):
+    """The convergence study's settings.  ``strategies``: None for every strategy that
+    applies to each material, a list for every material, or ``{material name: list}``."""
+    NAME = "convergence"
+    scene: str = "ambient"
+    materials: Tuple[Material, ...] = ()
+    strategies: Optional[Union[Tuple[str, ...], Dict[str, Tuple[str, ...]]]] = None
+    spp: Tuple[int, ...] = DEFAULT_SPP
+    res: int = 64
+    reference_spp: int = 4096
+    seed: int = 0
+
+    def wanted(self, material):
+        """The strategies asked for ``material`` (None: all that apply)."""
+        if isinstance(self.strategies, dict):
+            return self.strategies.get(material.name)
+        return self.strategies
+
+    @classmethod
+    def report_defaults(cls, materials, settings):
+        """The report's: its materials, each (or each of the table's ``materials``) with
+        its own sampling ('lobe' for the plugins, MIS otherwise) and uniform sampling
+        where the plugin offers it, in ``ambient``, at 8 to 128 spp against 2048."""
+        mats = settings.get("materials", tuple(materials))
+        return {"materials": tuple(materials), "spp": (8, 16, 32, 64, 128),
+                "reference_spp": 2048,
+                "strategies": {m.name: ("lobe", "uniform") if m.kind in PLUGIN_STRATEGIES
+                               else ("mis",) for m in mats}}
+
+    def _check(self, p):
+        check_scene(p, "scene", self.scene)
+        if not self.materials:
+            raise ParameterError(p("materials"), list(self.materials), "a non-empty list of "
+                                 "materials")
+        if isinstance(self.strategies, dict):
+            names = {m.name for m in self.materials}
+            for key in self.strategies:
+                if key not in names:
+                    raise ParameterError(f"{p('strategies')}.{key}", self.strategies[key],
+                                         "keyed by one of the study's material names: " +
+                                         ", ".join(sorted(names)))
+        for m in self.materials:
+            try:
+                strategies_for(m, self.wanted(m))
+            except ParameterError as exc:
+                raise ParameterError(p("strategies"), exc.value, exc.allowed) from None
+        if not self.spp:
+            raise ParameterError(p("spp"), list(self.spp), "a non-empty list of integers")
+        for s in self.spp:
+            check_int(p, "spp", s, 1, MAX_SPP)
+        check_int(p, "res", self.res, *RES_RANGE)
+        check_int(p, "reference_spp", self.reference_spp, 1, MAX_SPP)
+        check_int(p, "seed", self.seed, 0)
+
+
+def run(config):
+    """The convergence study (a :class:`Config`); returns ``{"scene", "series": [...],
+    "pareto": [...], "errors": [...]}``.  A material whose renders raise fails alone: it
+    is listed in ``errors`` (material, error, traceback) and the others are measured."""
     import traceback
-    for m in materials:
-        strategies_for(m, strategies)          # bad strategy names fail before any work
+    config.check()                  # bad strategy names fail before any work
+    c = config
     series, errors = [], []
-    for m in materials:
+    for m in c.materials:
         try:
-            series += _series(scene, m, strategies, spp, res, reference_spp, seed)
+            series += _series(c.scene, m, c.wanted(m), c.spp, c.res, c.reference_spp, c.seed)
         except Exception as exc:
             errors.append({"material": m.name, "error": f"{type(exc).__name__}: {exc}",
                            "traceback": traceback.format_exc()})
-    return {"scene": str(scene), "res": res, "reference_spp": reference_spp, "series": series,
-            "pareto": pareto_front(series), "errors": errors}
+    return {"scene": str(c.scene), "res": c.res, "reference_spp": c.reference_spp,
+            "series": series, "pareto": pareto_front(series), "errors": errors}
 
 
 def _series(scene, m, strategies, spp, res, reference_spp, seed):
@@ -165,36 +232,6 @@ def figures(data, out, prefix="convergence"):
     rel = f"{prefix}-error-time.png"
     plots.save(fig, os.path.join(out, rel))
     return {"error_time": rel}
-
-
-def report(materials, out_dir, seed=0):
-    """The report's version: each material's own sampling ('lobe' for the plugins, MIS
-    otherwise) and uniform sampling where the plugin offers it, in ``ambient``."""
-    series, errors = [], []
-    for m in materials:
-        wanted = ["lobe", "uniform"] if m.kind in PLUGIN_STRATEGIES else ["mis"]
-        part = run("ambient", [m], strategies=wanted, spp=(8, 16, 32, 64, 128), res=64,
-                   reference_spp=2048, seed=seed)
-        series += part["series"]
-        errors += part["errors"]
-    data = {"scene": "ambient", "res": 64, "reference_spp": 2048, "series": series,
-            "pareto": pareto_front(series), "errors": errors}
-    return data, figures(data, out_dir)
-
-
-def html(data, out):
-    from ..report.html import esc, figures_html, num
-    rows = "".join(f"<tr><td>{esc(s['material'])}</td><td>{esc(s['strategy'])}</td>"
-                   f"<td class='num'>{num(s['slope'], '.2f')}</td><td class='num'>"
-                   f"{num(s['relmse'][-1] if s['relmse'] else None)}</td><td class='num'>"
-                   f"{num(s['efficiency'][-1] if s['efficiency'] else None)}</td></tr>"
-                   for s in data["series"])
-    rows += "".join(f"<tr><td>{esc(e['material'])}</td><td class='error' colspan='4'>error: "
-                    f"{esc(e['error'])}</td></tr>" for e in data.get("errors", []))
-    fig = figures_html(data.get("files"))
-    return (f"<h2 id='study-convergence'>Study: convergence in {esc(data['scene'])}</h2>{fig}"
-            f"<table><tr><th>material</th><th>strategy</th><th>log-log slope</th>"
-            f"<th>relMSE at max spp</th><th>efficiency</th></tr>{rows}</table>")
 
 
 def summary(data):

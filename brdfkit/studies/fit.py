@@ -28,14 +28,20 @@ This holds near normal incidence and for small alpha; the study reports it next 
 the fitted exponents.
 """
 
+import dataclasses
 import os
+from typing import Tuple
 
 import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from .. import models
+from ..errors import ParameterError
 from ..materials import Material
+from ..models.base import rgb
 from ..validate import query
+from .base import StudyConfig, check_int
 
 
 def walter_mirror_exponent(alpha):
@@ -44,7 +50,17 @@ def walter_mirror_exponent(alpha):
     >>> round(walter_mirror_exponent(0.1), 3)
     49.5
     """
-    return (alpha ** -2 - 1) / 2
+    return models.phong.mirror_exponent(alpha)
+
+
+def fit_model(name):
+    """The registered empirical model ``name`` with a fit description, or
+    ParameterError naming ``--model`` and the ones there are."""
+    names = [m.name for m in models.fittable()]
+    if name not in names:
+        raise ParameterError("--model", name, "an empirical model with a fit description: " +
+                             ", ".join(names))
+    return models.get(name)
 
 
 def _directions(reference, thetas, n_out, seed):
@@ -69,11 +85,6 @@ def _directions(reference, thetas, n_out, seed):
     return (np.concatenate(wis), np.concatenate(wos), np.concatenate(vs), np.concatenate(ws))
 
 
-def _phong(kd, ks, n):
-    return mi.load_dict({"type": "phong", "form": "normalized", "exponent": float(n),
-                         "diffuse_reflectance": float(kd), "specular_reflectance": float(ks)})
-
-
 def residual_curve(reference, fitted, thetas, n_out=4096, seed=1):
     """Relative L2 error of the fit's f cos(theta_o) at each incident angle."""
     out = []
@@ -86,68 +97,148 @@ def residual_curve(reference, fitted, thetas, n_out=4096, seed=1):
     return out
 
 
+class _Layout:
+    """The optimiser's variables for a model's :class:`~brdfkit.models.FitSpec`: a
+    ``log`` parameter is optimised as its logarithm, a ``linear`` one as itself, and
+    a ``budget`` pair (a, b), both free, as (s, t) in [0, 1]^2 with a = s t,
+    b = s (1 - t), so that a + b <= 1."""
+
+    def __init__(self, fit, free_names, start):
+        self.budget = fit.budget if fit.budget and all(n in free_names
+                                                       for n in fit.budget) else None
+        self.vars, self.x0, self.bounds = [], [], []
+        for p in fit.free:
+            if p.name not in free_names or (self.budget and p.name in self.budget):
+                continue
+            v0 = float(np.clip(start.get(p.name, p.initial), p.low, p.high))
+            if p.scale == "log":
+                self.vars.append(("log", p.name))
+                self.x0.append(np.log(max(v0, p.low, 1e-30)))
+                self.bounds.append((np.log(max(p.low, 1e-30)), np.log(p.high)))
+            else:
+                self.vars.append(("linear", p.name))
+                self.x0.append(v0)
+                self.bounds.append((p.low, p.high))
+        if self.budget:
+            self.vars += [("s", None), ("t", None)]
+            self.x0 += [0.5, 0.5]
+            self.bounds += [(0.0, 1.0), (0.0, 1.0)]
+        self.names = [n for kind, n in self.vars if n] + list(self.budget or ())
+
+    def values(self, x):
+        out = {}
+        for (kind, name), xi in zip(self.vars, x):
+            if kind in ("log", "linear"):
+                out[name] = float(np.exp(xi) if kind == "log" else xi)
+        if self.budget:
+            s, t = x[-2], x[-1]
+            out[self.budget[0]], out[self.budget[1]] = float(s * t), float(s * (1 - t))
+        return out
+
+    def gradient(self, x, d):
+        """d loss / d x from ``d`` = {name: d loss / d value}."""
+        vals = self.values(x)
+        g = []
+        for kind, name in self.vars:
+            if kind == "log":
+                g.append(d[name] * vals[name])
+            elif kind == "linear":
+                g.append(d[name])
+        if self.budget:
+            a, b = self.budget
+            s, t = x[-2], x[-1]
+            g += [d[a] * t + d[b] * (1 - t), (d[a] - d[b]) * s]
+        return np.array(g, dtype=float)
+
+
+def _tint(g_ref, weight):
+    """The reference's colour: per channel, its weighted albedo over the channel mean
+    (1 in every channel for a grey reference, then None)."""
+    mean = float(np.sum(weight * g_ref.mean(axis=0)))
+    if g_ref.shape[0] < 2 or not mean > 0:
+        return None
+    ratio = np.sum(weight * g_ref, axis=1) / mean
+    return [float(r) for r in ratio] if np.max(np.abs(ratio - 1)) > 1e-3 else None
+
+
+def fitted_spec(model, params, tint=None):
+    """The ``mi.load_dict`` dict of a fit: ``model``'s fixed parameters and the fitted
+    ones; with ``tint``, the fitted reflectances (``color`` parameters) coloured by
+    it, scaled down per channel where a budget pair would exceed 1 there."""
+    m = models.get(model) if isinstance(model, str) else model
+    spec = m.spec(**m.fit.fixed, **params)
+    if tint:
+        colours = [p.name for p in m.fit.free if m.parameter(p.name).kind == "color"]
+        totals = [sum(params.get(n, 0.0) * k for n in (m.fit.budget or ())) for k in tint]
+        per_channel = [k / t if t > 1 else k for k, t in zip(tint, totals)]
+        for n in colours:
+            spec[n] = rgb(*(params[n] * k for k in per_channel))
+    return spec
+
+
 def fit_one(reference_material, max_theta=60.0, fit_kd=False, incidences=8, n_out=4096,
-            seed=0):
-    """Fit normalised Phong to one reference; returns the fit record."""
+            seed=0, model=models.DEFAULT_FIT):
+    """Fit the registered empirical ``model`` (:func:`fit_model`) to one reference;
+    returns the fit record: ``model``, ``params`` (the fitted and held parameters,
+    each also at the top level under its own name), ``tint``, ``fitted_bsdf``,
+    ``predicted`` (the model's parameters for the reference's roughness), the loss,
+    convergence and the residual curve."""
     from scipy.optimize import minimize
+    m = fit_model(model)
     ref = reference_material.load()
     thetas = np.linspace(0, max_theta, incidences)
     wi, wo, v, w = _directions(ref, thetas, n_out, seed)
-    g_ref = query.evaluate(ref, wi, wo).mean(axis=0)
+    g_ref_c = query.evaluate(ref, wi, wo)
+    g_ref = g_ref_c.mean(axis=0)
     si, wo_ = query.interaction(wi), query.directions(wo)
     weight = mi.Float((v * w).astype(np.float32))
     target = mi.Float(g_ref.astype(np.float32))
-    alpha = reference_material.spec.get("alpha")
-    n0 = np.clip(walter_mirror_exponent(alpha), 1, 1e4) if alpha else 30.0
-    phong = _phong(0.0, 0.5, n0)
-    params = mi.traverse(phong)
-    keys = ["exponent", "specular_reflectance.value"] + (["diffuse_reflectance.value"]
-                                                         if fit_kd else [])
+    alpha = models.roughness_of(reference_material)
+    predicted = m.fit.from_roughness(alpha) if alpha and m.fit.from_roughness else None
+    held = {n: 0.0 for n in m.fit.optional if not fit_kd}
+    free_names = [p.name for p in m.fit.free if p.name not in held]
+    layout = _Layout(m.fit, free_names, predicted or {})
+    start = layout.values(layout.x0)
+    bsdf = mi.load_dict(m.spec(**m.fit.fixed, **start, **held))
+    params = mi.traverse(bsdf)
+    keys = {p.name: p.key for p in m.fit.free if p.name in free_names}
     ctx = mi.BSDFContext()
-    scale = float(np.sum(v * w * g_ref ** 2)) or 1.0
-
-    def unpack(x):
-        """(n, ks, kd) from x = (log n, s[, t]): ks = s t, kd = s (1 - t), so kd + ks <= 1."""
-        t = x[2] if fit_kd else 1.0
-        return np.exp(x[0]), x[1] * t, x[1] * (1 - t)
+    norm = float(np.sum(v * w * g_ref ** 2))
+    scale = norm or 1.0
 
     def loss_and_grad(x):
-        n, ks, kd = unpack(x)
-        for k, val in zip(keys, (n, ks, kd)):
-            params[k] = mi.Float(float(val))
-            dr.enable_grad(params[k])
+        for name, val in layout.values(x).items():
+            params[keys[name]] = mi.Float(val)
+            dr.enable_grad(params[keys[name]])
         params.update()
-        g = phong.eval(ctx, si, wo_)
-        diff = (g[0] + g[1] + g[2]) / 3 - target
+        g = bsdf.eval(ctx, si, wo_)
+        channels = [g[c] for c in range(len(g))] if hasattr(g, "__len__") else [g]
+        diff = sum(channels) / len(channels) - target
         loss = dr.sum(weight * diff * diff) / scale
         dr.backward(loss)
-        d = [float(dr.grad(params[k])[0]) for k in keys] + [0.0]
-        grad = [d[0] * n]                                        # d/d log n
-        if fit_kd:
-            grad += [d[1] * x[2] + d[2] * (1 - x[2]), (d[1] - d[2]) * x[1]]
-        else:
-            grad += [d[1]]
-        return float(loss[0]), np.array(grad)
+        d = {n: float(dr.grad(params[keys[n]])[0]) for n in keys}
+        return float(loss[0]), layout.gradient(x, d)
 
-    x0 = [np.log(n0), 0.5] + ([0.5] if fit_kd else [])
-    bounds = [(0.0, np.log(1e5)), (0.0, 1.0)] + ([(0.0, 1.0)] if fit_kd else [])
-    res = minimize(loss_and_grad, x0, jac=True, method="L-BFGS-B", bounds=bounds,
-                   options={"maxiter": 200})
-    n, ks, kd = (float(v) for v in unpack(res.x))
-    reason = not_converged_reason(res, x0, float(np.sum(v * w * g_ref ** 2)))
+    res = minimize(loss_and_grad, layout.x0, jac=True, method="L-BFGS-B",
+                   bounds=layout.bounds, options={"maxiter": 200})
+    values = {**layout.values(res.x), **held}
+    reason = not_converged_reason(res, layout.x0, norm, m.name)
+    tint = _tint(g_ref_c, v * w)
     curve_t = list(np.linspace(0, 89, 18))
     residual = [float("nan")] * len(curve_t)
-    if reason is None or np.isfinite([n, ks, kd]).all():
+    spec = fitted_spec(m, values, tint)
+    if reason is None or np.isfinite(list(values.values())).all():
         try:
-            residual = residual_curve(ref, _phong(kd, ks, n), curve_t)
-        except Exception:           # parameters Phong refuses: the fit failed anyway
-            reason = reason or "the fitted parameters are not a valid Phong"
+            residual = residual_curve(ref, mi.load_dict(spec), curve_t)
+        except Exception:           # parameters the plugin refuses: the fit failed anyway
+            reason = reason or f"the fitted parameters are not a valid {m.name}"
     return {"reference": reference_material.name, "reference_bsdf": reference_material.spec,
-            "alpha": alpha, "exponent": n, "specular_reflectance": ks,
-            "diffuse_reflectance": kd, "error": float(res.fun),
-            "walter_mirror_exponent": walter_mirror_exponent(alpha) if alpha else None,
-            "iterations": int(res.nit), "converged": reason is None,
-            "not_converged_reason": reason, "optimizer_message": str(res.message),
+            "model": m.name, "params": values, **values, "tint": tint, "fitted_bsdf": spec,
+            "alpha": alpha, "predicted": predicted, "prediction": m.fit.prediction or None,
+            "walter_mirror_exponent": (predicted or {}).get("exponent"),
+            "error": float(res.fun), "iterations": int(res.nit),
+            "converged": reason is None, "not_converged_reason": reason,
+            "optimizer_message": str(res.message),
             "residual": {"theta_deg": [float(t) for t in curve_t], "relative_l2": residual},
             "max_theta": max_theta}
 
@@ -157,7 +248,7 @@ def fit_one(reference_material, max_theta=60.0, fit_kd=False, incidences=8, n_ou
 MAX_RELATIVE_LOSS = 0.5
 
 
-def not_converged_reason(res, x0, norm):
+def not_converged_reason(res, x0, norm, model="fitted"):
     """Why an L-BFGS-B result is not a fit (None if it is one): the optimiser failed,
     did not leave its starting guess, the loss is not finite, the reference is black
     on every direction used, or the relative loss is MAX_RELATIVE_LOSS or more."""
@@ -170,22 +261,68 @@ def not_converged_reason(res, x0, norm):
     if int(res.nit) == 0 or np.allclose(res.x, x0, rtol=0, atol=1e-12):
         return "the optimiser did not move from its starting guess"
     if res.fun >= MAX_RELATIVE_LOSS:
-        return (f"relative loss {res.fun:.3g} >= {MAX_RELATIVE_LOSS}: the Phong lobe does not "
-                f"follow the reference")
+        return (f"relative loss {res.fun:.3g} >= {MAX_RELATIVE_LOSS}: the {model} lobe does "
+                f"not follow the reference")
     return None
 
 
-def run(references, max_theta=60.0, fit_kd=False, seed=0):
-    """Fit every reference; returns ``{"fits": [...], "failures": [...], "errors": [...]}``
-    (see :func:`fit_one`).  A reference whose fit raises fails alone: it is listed in
-    ``errors`` (material, error, traceback) and the others are fitted; a fit that did
-    not converge stays in ``fits`` with ``converged: false`` and is named in
-    ``failures``."""
+@dataclasses.dataclass
+class Config(StudyConfig):
+    """The fit's settings: the empirical ``model`` (the name :func:`fit_one` takes; it
+    raises ParameterError for an unknown one) fitted to every reference."""
+    NAME = "fit"
+    references: Tuple[Material, ...] = ()
+    max_theta: float = 60.0
+    fit_kd: bool = False
+    model: str = models.DEFAULT_FIT
+    seed: int = 0
+
+    @classmethod
+    def report_defaults(cls, materials, settings):
+        """The report's references: its microfacet materials (physically based
+        microfacet models without a diffuse base, by the registry), else the catalog's
+        presets of those models."""
+        from ..materials import resolve
+        return {"references": tuple(m for m in materials if models.is_microfacet(m)) or
+                tuple(resolve(p.name) for m, p in models.presets()
+                      if models.is_microfacet(m.spec(**p.params)))}
+
+    def _check(self, p):
+        if not self.references or not all(isinstance(r, Material) for r in self.references):
+            raise ParameterError(p("references"), list(self.references),
+                                 "a non-empty list of materials")
+        if isinstance(self.max_theta, bool) or not isinstance(self.max_theta, (int, float)) \
+                or not 0 < self.max_theta < 90:
+            raise ParameterError(p("max_theta"), self.max_theta, "in (0, 90) degrees")
+        if not isinstance(self.fit_kd, bool):
+            raise ParameterError(p("fit_kd"), self.fit_kd, "true or false")
+        fittable = [m.name for m in models.fittable()]
+        if self.model not in fittable:
+            raise ParameterError(p("model"), self.model, "an empirical model with a fit "
+                                 "description: " + ", ".join(fittable))
+        check_int(p, "seed", self.seed, 0)
+
+
+def run(config):
+    """Fit ``config.model`` to every reference (a :class:`Config`); returns ``{"fits":
+    [...], "failures": [...], "errors": [...]}`` (see :func:`fit_one`).  A reference
+    whose fit raises fails alone: it is listed in ``errors`` (material, error,
+    traceback) and the others are fitted; a fit that did not converge stays in ``fits``
+    with ``converged: false`` and is named in ``failures``.  A ParameterError about the
+    model (an unknown name) is bad input, not a reference's failure: it is raised."""
     import traceback
+    config.check()
+    references, max_theta, fit_kd, seed = (config.references, config.max_theta,
+                                           config.fit_kd, config.seed)
     fits, errors = [], []
     for r in references:
         try:
-            fits.append(fit_one(r, max_theta, fit_kd, seed=seed))
+            fits.append(fit_one(r, max_theta, fit_kd, seed=seed, model=config.model))
+        except ParameterError as exc:
+            if "model" in str(exc.name):
+                raise
+            errors.append({"material": r.name, "error": f"{type(exc).__name__}: {exc}",
+                           "traceback": traceback.format_exc()})
         except Exception as exc:
             errors.append({"material": r.name, "error": f"{type(exc).__name__}: {exc}",
                            "traceback": traceback.format_exc()})
@@ -196,10 +333,12 @@ def run(references, max_theta=60.0, fit_kd=False, seed=0):
 
 
 def fitted_material(fit):
-    return Material(f"phong fit to {fit['reference']}", {
-        "type": "phong", "form": "normalized", "exponent": fit["exponent"],
-        "specular_reflectance": fit["specular_reflectance"],
-        "diffuse_reflectance": fit["diffuse_reflectance"]})
+    """The fitted BSDF of a fit record as a :class:`Material` (e.g. "phong fit to
+    ggx-0.1"; a record without ``model`` is from before the registry: Phong's)."""
+    model = fit.get("model", models.DEFAULT_FIT)
+    spec = fit.get("fitted_bsdf") or fitted_spec(model, {
+        k: fit[k] for k in ("exponent", "specular_reflectance", "diffuse_reflectance")})
+    return Material(f"{model} fit to {fit['reference']}", spec)
 
 
 def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
@@ -207,17 +346,24 @@ def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
     from ..render import render, srgb8
     files = {}
     fits = data["fits"]
-    with_alpha = [f for f in fits if f["alpha"] and f.get("converged", True)]
+    with_alpha = [f for f in fits if f["alpha"] and f.get("converged", True) and
+                  "exponent" in f.get("params", f)]
     if with_alpha:
         fig, ax = plots.plt.subplots(figsize=(3.6, 2.6))
         a = np.array([f["alpha"] for f in with_alpha])
-        ax.loglog(a, [f["exponent"] for f in with_alpha], "o", label="fitted")
         grid = np.geomspace(a.min() * 0.8, a.max() * 1.25, 50)
-        ax.loglog(grid, walter_mirror_exponent(grid), "-", lw=1,
-                  label="n = (α⁻² − 1)/2 (mirror lobe)")
+        names = dict.fromkeys(f.get("model", models.DEFAULT_FIT) for f in with_alpha)
+        for k, name in enumerate(names):
+            mine = [f for f in with_alpha if f.get("model", models.DEFAULT_FIT) == name]
+            ax.loglog([f["alpha"] for f in mine], [f["exponent"] for f in mine], "os^v"[k % 4],
+                      color=f"C{k}", label=f"{name}, fitted")
+            spec = models.get(name).fit
+            if spec.from_roughness:
+                ax.loglog(grid, [spec.from_roughness(x)["exponent"] for x in grid], "-",
+                          lw=1, color=f"C{k}", label=spec.prediction or name)
         ax.set_xlabel("reference α", fontsize=7)
-        ax.set_ylabel("Phong exponent", fontsize=7)
-        ax.legend(fontsize=6)
+        ax.set_ylabel("exponent n", fontsize=7)
+        ax.legend(fontsize=5)
         ax.tick_params(labelsize=6)
         plots.save(fig, os.path.join(out, f"{prefix}-exponent-alpha.png"))
         files["exponent_alpha"] = f"{prefix}-exponent-alpha.png"
@@ -236,20 +382,11 @@ def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
     for f in (f for f in fits if f.get("converged", True)):
         for m in (Material(f["reference"], f["reference_bsdf"]), fitted_material(f)):
             imgs.append(srgb8(render(scene, m, spp=spp, res=res, progress=False).image))
-            labels.append(m.name if m.name.startswith("phong fit") else f["reference"])
+            labels.append(m.name)
     fig, _ = plots.panel(imgs, labels, cols=2 if imgs else 1)
     plots.save(fig, os.path.join(out, f"{prefix}-renders.png"))
     files["renders"] = f"{prefix}-renders.png"
     return files
-
-
-def report(materials, out_dir, seed=0):
-    """Fits to the report's microfacet materials (the catalog's presets if it has none)."""
-    from ..materials import CATALOG, resolve
-    refs = [m for m in materials if m.kind == "roughconductor"] or \
-        [resolve(n) for n, (spec, _) in CATALOG.items() if spec["type"] == "roughconductor"]
-    data = run(refs, seed=seed)
-    return data, figures(data, out_dir)
 
 
 def failures(data):
@@ -257,39 +394,23 @@ def failures(data):
     return list(data.get("failures", []))
 
 
-def html(data, out):
-    from ..report.html import esc, figures_html, num
-    rows = []
-    for f in data["fits"]:
-        head = f"<tr><td>{esc(f['reference'])}</td><td class='num'>{num(f['alpha'])}</td>"
-        if not f.get("converged", True):
-            rows.append(f"{head}<td class='FAIL' colspan='5'>not converged: "
-                        f"{esc(f.get('not_converged_reason'))}</td></tr>")
-            continue
-        rows.append(f"{head}<td class='num'>{num(f['exponent'], '.1f')}</td><td class='num'>"
-                    f"{num(f['walter_mirror_exponent'], '.1f')}</td><td class='num'>"
-                    f"{num(f['specular_reflectance'], '.3f')}</td><td class='num'>"
-                    f"{num(f['error'])}</td><td class='pass'>converged</td></tr>")
-    for e in data.get("errors", []):
-        rows.append(f"<tr><td>{esc(e['material'])}</td><td></td><td class='error' colspan='5'>"
-                    f"error: {esc(e['error'])}</td></tr>")
-    return (f"<h2 id='study-fit'>Study: Phong fitted to microfacet references</h2>"
-            f"{figures_html(data.get('files'))}<table><tr><th>reference</th><th>α</th>"
-            f"<th>fitted n</th><th>(α⁻²−1)/2</th><th>ks</th><th>loss</th><th>fit</th></tr>"
-            f"{''.join(rows)}</table>")
-
-
 def summary(data):
-    """Lines for the terminal: a fit that did not converge says so instead of numbers."""
-    lines = [f"{'reference':<28}{'alpha':>7}{'n':>9}{'(a^-2-1)/2':>12}{'ks':>7}{'kd':>7}"]
+    """Lines for the terminal, a fit each: the fitted parameters by name, the model's
+    prediction from the reference's roughness where it has one; a fit that did not
+    converge says so instead of numbers."""
+    lines = [f"{'reference':<24}{'alpha':>7}  {'model':<12}fitted (prediction)"]
     for f in data["fits"]:
-        head = f"{f['reference'][:27]:<28}{str(f['alpha']):>7}"
+        model = f.get("model", models.DEFAULT_FIT)
+        head = f"{f['reference'][:23]:<24}{str(f['alpha']):>7}  {model:<12}"
         if not f.get("converged", True):
-            lines.append(f"{head}  NOT CONVERGED: {f.get('not_converged_reason')}")
+            lines.append(f"{head}NOT CONVERGED: {f.get('not_converged_reason')}")
             continue
-        lines.append(f"{head}{f['exponent']:>9.1f}"
-                     f"{(f['walter_mirror_exponent'] or float('nan')):>12.1f}"
-                     f"{f['specular_reflectance']:>7.3f}{f['diffuse_reflectance']:>7.3f}")
+        params = f.get("params") or {k: f[k] for k in ("exponent", "specular_reflectance",
+                                                      "diffuse_reflectance")}
+        predicted = f.get("predicted") or {}
+        shown = ", ".join(f"{k} {v:.4g}" + (f" ({predicted[k]:.4g})" if k in predicted else "")
+                          for k, v in params.items())
+        lines.append(head + shown + (" tinted" if f.get("tint") else ""))
     for e in data.get("errors", []):
-        lines.append(f"{e['material'][:27]:<28}  error: {e['error']}")
+        lines.append(f"{e['material'][:23]:<24}  error: {e['error']}")
     return lines

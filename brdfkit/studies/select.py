@@ -1,11 +1,12 @@
 """Model no more than a scene needs: the cheapest candidate whose image is within a
 colour tolerance of the reference's.
 
-Candidates: ``lambert`` with the reference's albedo at normal incidence (measured
-by :mod:`brdfkit.validate.energy`), the three Phong forms fitted to the reference
-(:mod:`brdfkit.studies.fit`; the ``brdf`` and ``lighting`` forms take the fitted
-lobe with ks rescaled so their specular term equals the normalised one at normal
-incidence: ks (n+2)/(2 pi) and ks (n+2)/2), and the catalog's microfacet presets.
+Candidates (:func:`candidates`, from the model registry): ``lambert`` with the
+reference's albedo at normal incidence (quadrature of :mod:`brdfkit.validate.energy`),
+every other empirical model fitted to the reference (:mod:`brdfkit.studies.fit`:
+Phong normalised, also written in its ``brdf`` and ``lighting`` forms with ks
+rescaled so that the specular term equals the normalised one at normal incidence,
+ks (n+2)/(2 pi) and ks (n+2)/2; Blinn-Phong), and the catalog's microfacet presets.
 Each is rendered in the scene at ``spp``; its error is the mean ΔE2000 of a
 converged render (``reference_spp``) against the reference's converged render,
 and its cost the median of ``repeats`` render times at ``spp`` (kernel
@@ -14,47 +15,109 @@ compilation excluded).  The recommendation is the cheapest candidate with error
 machine are noisy: candidates whose median is within the larger of the two
 timing spreads (half the max - min of the repeats) of the cheapest are tied, and
 a tie goes to the simpler model, in the candidate order above (Lambert, then
-the Phong forms, then the microfacet models): a difference the measurement
+the fitted empirical models, then the physically based presets): a difference the measurement
 cannot resolve is no reason for a more complex model.
 """
 
+import dataclasses
 import os
 import statistics
+from typing import Optional
 
 import numpy as np
 
-from .. import metrics
+from .. import metrics, models
 from ..errors import ParameterError
-from ..materials import CATALOG, Material, resolve
-from ..render import render
+from ..materials import Material, resolve
+from ..models.base import rgb
+from ..render import MAX_SPP, RES_RANGE, render
 from ..validate import energy
 from . import fit as _fit
+from .base import StudyConfig, check_int, check_scene
 
-MICROFACET_PRESETS = [n for n, (spec, _) in CATALOG.items() if spec["type"] == "roughconductor"]
+def _albedo(bsdf):
+    """The reference's albedo at normal incidence by quadrature of ``eval``: a float
+    for a grey BSDF, an ``rgb`` dict for a coloured one (each channel in [0, 1])."""
+    value = np.clip(energy.quadrature(bsdf, [0.0])[0][0], 0.0, 1.0)
+    return float(value.mean()) if np.ptp(value) <= 1e-6 else rgb(*value)
 
 
 def candidates(reference, seed=0):
-    """The candidate materials for ``reference`` (a Material)."""
+    """The candidate materials for ``reference`` (a Material), simplest first, all
+    from the model registry (:mod:`brdfkit.models`):
+
+    1. each empirical diffuse model that has a fit and an albedo inverse, with the
+       reference's albedo at normal incidence (``lambert``);
+    2. each other empirical model with a fit, fitted to the reference (kd too), and
+       the same fitted lobe in the model's other forms (Phong's ``brdf`` and
+       ``lighting``, ks rescaled to the same specular term at normal incidence);
+    3. the presets of the physically based microfacet models without a diffuse base
+       (:func:`brdfkit.models.is_microfacet`), except the reference.  (Physically
+       based diffuse presets are not candidates: for a diffuse reference they are never
+       simpler than Lambert, and their renders cost the same, so only timing noise
+       could pick one.)
+    """
     bsdf = reference.load()
-    albedo = energy.energy(bsdf, angles=[0.0], seed=seed).figures["albedo"][0]["quadrature"]
-    out = [Material("lambert", {"type": "lambert", "reflectance": float(np.clip(albedo, 0, 1))})]
-    f = _fit.fit_one(reference, fit_kd=True, seed=seed)
-    n, ks, kd = f["exponent"], f["specular_reflectance"], f["diffuse_reflectance"]
-    base = {"type": "phong", "exponent": n, "diffuse_reflectance": kd}
-    out += [Material("phong-normalized (fitted)", {**base, "form": "normalized",
-                                                   "specular_reflectance": ks}),
-            Material("phong-brdf (fitted)", {**base, "form": "brdf",
-                                             "specular_reflectance": ks * (n + 2) / (2 * np.pi)}),
-            Material("phong-lighting (fitted)", {**base, "form": "lighting",
-                                                 "specular_reflectance": ks * (n + 2) / 2})]
-    out += [resolve(name) for name in MICROFACET_PRESETS]
+    out = []
+    for m in models.models(family="empirical"):
+        if m.fit is None:
+            continue
+        if m.lobe == "diffuse" and m.from_albedo:
+            out.append(Material(m.name, m.spec(**m.from_albedo(_albedo(bsdf)))))
+            continue
+        f = _fit.fit_one(reference, fit_kd=True, seed=seed, model=m.name)
+        spec = f["fitted_bsdf"]
+        label = m.name + "".join(f"-{v}" for k, v in m.fit.fixed.items() if k == "form")
+        out.append(Material(f"{label} (fitted)", spec))
+        for form, other in (m.equivalents(models.params_of(spec)) if m.equivalents else ()):
+            out.append(Material(f"{m.name}-{form} (fitted)", m.spec(**other)))
+    for m, preset in models.presets():
+        spec = m.spec(**preset.params)
+        if models.is_microfacet(spec) and spec != reference.spec:
+            out.append(resolve(preset.name))
     return out
 
 
-def run(scene, reference, tolerance, spp=64, reference_spp=512, res=64, repeats=5, seed=0):
-    """The selection; returns ``{"recommended", "candidates", ...}``."""
-    if not tolerance > 0:
-        raise ParameterError("--tolerance", tolerance, "a mean ΔE2000 > 0")
+@dataclasses.dataclass
+class Config(StudyConfig):
+    """The selection's settings (``reference`` is required)."""
+    NAME = "select"
+    scene: str = "point"
+    reference: Optional[Material] = None
+    tolerance: float = 2.0
+    spp: int = 64
+    reference_spp: int = 512
+    res: int = 64
+    repeats: int = 5
+    seed: int = 0
+
+    @classmethod
+    def report_defaults(cls, materials, settings):
+        """The report's reference: its first microfacet material (a physically based
+        microfacet model without a diffuse base, by the registry), else its first."""
+        return {"reference": next((m for m in materials if models.is_microfacet(m)),
+                                  materials[0] if materials else None)}
+
+    def _check(self, p):
+        check_scene(p, "scene", self.scene)
+        if not isinstance(self.reference, Material):
+            raise ParameterError(p("reference"), self.reference, "a material")
+        if isinstance(self.tolerance, bool) or not isinstance(self.tolerance, (int, float)) \
+                or not self.tolerance > 0:
+            raise ParameterError(p("tolerance"), self.tolerance, "a mean ΔE2000 > 0")
+        check_int(p, "spp", self.spp, 1, MAX_SPP)
+        check_int(p, "reference_spp", self.reference_spp, 1, MAX_SPP)
+        check_int(p, "res", self.res, *RES_RANGE)
+        check_int(p, "repeats", self.repeats, 1)
+        check_int(p, "seed", self.seed, 0)
+
+
+def run(config):
+    """The selection (a :class:`Config`); returns ``{"recommended", "candidates", ...}``."""
+    config.check()
+    scene, reference, tolerance = config.scene, config.reference, config.tolerance
+    spp, reference_spp, res, repeats, seed = (config.spp, config.reference_spp, config.res,
+                                              config.repeats, config.seed)
     ref_img = render(scene, reference, spp=reference_spp, res=res, seed=seed + 7,
                      progress=False).image
     rows = []
@@ -98,28 +161,6 @@ def figures(data, out, prefix="select"):
     rel = f"{prefix}-cost-error.png"
     plots.save(fig, os.path.join(out, rel))
     return {"cost_error": rel}
-
-
-def report(materials, out_dir, seed=0):
-    ref = next((m for m in materials if m.kind == "roughconductor"), materials[0])
-    data = run("point", ref, tolerance=2.0, seed=seed)
-    return data, figures(data, out_dir)
-
-
-def html(data, out):
-    from ..report.html import esc, figures_html
-    rec = data["recommended"]
-    pick = f"<p>Recommended: <b>{esc(rec['model'])}</b> (ΔE {rec['error']:.2f}, " \
-           f"{rec['seconds'] * 1e3:.1f} ms)</p>" if rec else "<p>No candidate is within the " \
-           "tolerance.</p>"
-    rows = "".join(f"<tr><td>{esc(r['model'])}</td><td class='num'>{r['error']:.2f}</td>"
-                   f"<td class='num'>{r['seconds'] * 1e3:.1f}</td></tr>"
-                   for r in data["candidates"])
-    fig = figures_html(data.get("files"))
-    return (f"<h2 id='study-select'>Study: model selection for {esc(data['reference'])} in "
-            f"{esc(data['scene'])} (tolerance ΔE {data['tolerance']})</h2>{pick}{fig}"
-            f"<table><tr><th>candidate</th><th>mean ΔE2000</th><th>ms at {data['spp']} spp"
-            f"</th></tr>{rows}</table>")
 
 
 def summary(data):

@@ -33,16 +33,23 @@ of the statistical tests is split over the whole sweep (Šidák), so that a
 correct model is marked with probability ``significance`` in all.
 """
 
+import dataclasses
 import os
+from typing import Optional, Tuple
 
 import drjit as dr
 import numpy as np
 
+from .. import models
+from ..errors import ParameterError
 from ..validate import energy, query, sampling
 from ..validate.record import DEFAULT_TOLERANCES, sidak
+from .base import StudyConfig, check_int
 
-EXPONENTS = (1.0, 5.0, 30.0, 150.0, 1e3, 5e3, 3e4, 1e5)
-ROUGHNESS = (1e-3, 3e-3, 1e-2, 0.03, 0.08, 0.2, 0.5, 1.0)
+#: ``{parameter: values}``: each swept parameter's axis, from the registry entries.
+AXES = {s.axis: m.parameter(s.axis).sweep for m, s in models.sweeps().values()}
+EXPONENTS = AXES["exponent"]
+ROUGHNESS = AXES["alpha"]
 ANGLES = (0.0, 30.0, 60.0, 75.0, 85.0, 89.0, 89.5, 89.9)
 VARIANCE_LIMIT = 0.05
 #: The sweep's quadrature and chi-square effort: its states need 1 % (the
@@ -55,20 +62,11 @@ VARIANCE_BUDGET = 4096
 CHI2_BOXES = 120_000
 STATES = ("ok", "variance", "sampling", "bias", "energy", "non-finite")
 
-MODELS = {
-    "phong normalized / lobe": ("exponent", {"type": "phong", "form": "normalized",
-                                             "sampling": "mixture"}),
-    "phong normalized / cosine": ("exponent", {"type": "phong", "form": "normalized",
-                                               "sampling": "cosine"}),
-    "phong normalized / uniform": ("exponent", {"type": "phong", "form": "normalized",
-                                                "sampling": "uniform"}),
-    "phong brdf / lobe": ("exponent", {"type": "phong", "form": "brdf"}),
-    "phong lighting / lobe": ("exponent", {"type": "phong", "form": "lighting"}),
-    "ggx / visible normals": ("alpha", {"type": "roughconductor", "distribution": "ggx",
-                                        "material": "none"}),
-    "beckmann / visible normals": ("alpha", {"type": "roughconductor",
-                                             "distribution": "beckmann", "material": "none"}),
-}
+#: ``{label: (axis, plugin dict)}``: every registered model's stability sweeps
+#: (:mod:`brdfkit.models`) whose axis this study sweeps.
+MODELS = {label: (sweep.axis, model.spec(**sweep.base))
+          for label, (model, sweep) in models.sweeps().items()
+          if sweep.axis in ("exponent", "alpha")}
 
 
 def non_finite_table(bsdfs, angles, seed, n=4096):
@@ -146,10 +144,85 @@ def _confirm(bsdf, theta, alpha, tol, seed):
     return "sampling" if rec.verdict == "fail" else "ok"
 
 
-def run(models=None, exponents=EXPONENTS, roughness=ROUGHNESS, angles=ANGLES,
-        variants=("llvm_ad_rgb",), samples=1 << 16, chi2_samples=100_000, chi2_res=16, seed=0,
-        significance=0.01):
-    """The sweep; returns ``{"points": [...], "models": [...], ...}``."""
+@dataclasses.dataclass
+class Config(StudyConfig):
+    """The sweep's settings.  ``models``: names from :data:`MODELS` (None: all of them).
+    ``plugin_variants``: variants swept for brdfkit's own plugins only (the models of
+    ``models`` that the registry does not mark ``builtin``) on every other exponent, roughness and angle (a 4 x 4 sub-grid of the
+    default grid), with seed ``seed + 1``: Mitsuba's C++ models have one code path for
+    every variant."""
+    NAME = "stability"
+    models: Optional[Tuple[str, ...]] = None
+    exponents: Tuple[float, ...] = EXPONENTS
+    roughness: Tuple[float, ...] = ROUGHNESS
+    angles: Tuple[float, ...] = ANGLES
+    variants: Tuple[str, ...] = ("llvm_ad_rgb",)
+    plugin_variants: Tuple[str, ...] = ()
+    samples: int = 1 << 16
+    chi2_samples: int = 100_000
+    chi2_res: int = 16
+    significance: float = 0.01
+    seed: int = 0
+
+    @classmethod
+    def report_defaults(cls, materials, settings):
+        """The report's sweep: every model in llvm_ad_rgb, brdfkit's own plugins in
+        llvm_ad_spectral too (on the sub-grid)."""
+        return {"plugin_variants": ("llvm_ad_spectral",)}
+
+    def _check(self, p):
+        from ..variant import SUPPORTED_VARIANTS
+        for m in self.models or ():
+            if m not in MODELS:
+                raise ParameterError(p("models"), m, "names from " + ", ".join(MODELS))
+        if self.models is not None and not self.models:
+            raise ParameterError(p("models"), list(self.models), "a non-empty list of models")
+        for field, lo, hi in (("exponents", 0, None), ("roughness", 0, None),
+                              ("angles", None, 90)):
+            values = getattr(self, field)
+            ok = bool(values) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                      and np.isfinite(v) and (lo is None or v > lo) and
+                                      (hi is None or 0 <= v < hi) for v in values)
+            if not ok:
+                what = "in [0, 90) degrees" if hi else "> 0"
+                raise ParameterError(p(field), list(values), f"a non-empty list of numbers "
+                                                             f"{what}")
+        for field in ("variants", "plugin_variants"):
+            for v in getattr(self, field):
+                if v not in SUPPORTED_VARIANTS or v.startswith("scalar_"):
+                    raise ParameterError(p(field), v, "vectorised variants from " + ", ".join(
+                        s for s in SUPPORTED_VARIANTS if not s.startswith("scalar_")))
+        if not self.variants:
+            raise ParameterError(p("variants"), [], "a non-empty list of variants")
+        check_int(p, "samples", self.samples, 1)
+        check_int(p, "chi2_samples", self.chi2_samples, 1)
+        check_int(p, "chi2_res", self.chi2_res, 2)
+        if isinstance(self.significance, bool) or \
+                not isinstance(self.significance, (int, float)) or \
+                not 0 < self.significance < 1:
+            raise ParameterError(p("significance"), self.significance,
+                                 "a probability in (0, 1)")
+        check_int(p, "seed", self.seed, 0)
+
+
+def run(config):
+    """The sweep (a :class:`Config`); returns ``{"points": [...], "models": [...], ...}``."""
+    c = config.check()
+    data = _sweep(list(c.models or MODELS), c.exponents, c.roughness, c.angles, c.variants,
+                  c.samples, c.chi2_samples, c.chi2_res, c.seed, c.significance)
+    if c.plugin_variants:
+        sub = _sweep([m for m in (c.models or MODELS) if not models.sweeps()[m][0].builtin],
+                     c.exponents[::2], c.roughness[::2], c.angles[::2], c.plugin_variants,
+                     c.samples, c.chi2_samples, c.chi2_res, c.seed + 1, c.significance)
+        data["points"] += sub["points"]
+        data["variants"] += sub["variants"]
+        data["seconds"] += sub["seconds"]
+    return data
+
+
+def _sweep(models, exponents, roughness, angles, variants, samples, chi2_samples, chi2_res,
+           seed, significance):
+    """One sweep over ``variants``; returns ``{"points": [...], "models": [...], ...}``."""
     import time
 
     import mitsuba as mi
@@ -238,37 +311,6 @@ def figures(data, out, prefix="stability"):
             plots.save(fig, os.path.join(out, rel))
             files[f"{model} ({variant})"] = rel
     return files
-
-
-def report(materials, out_dir, seed=0):
-    """The default report's sweep: every model, 8 x 8 points, in llvm_ad_rgb; and
-    brdfkit's own plugins (the Phong models) on a 4 x 4 sub-grid in
-    llvm_ad_spectral (Mitsuba's C++ models have one code path for both)."""
-    data = run(variants=("llvm_ad_rgb",), seed=seed)
-    spectral = run(models=[m for m in MODELS if m.startswith("phong")],
-                   exponents=EXPONENTS[::2], roughness=ROUGHNESS[::2], angles=ANGLES[::2],
-                   variants=("llvm_ad_spectral",), seed=seed + 1)
-    data["points"] += spectral["points"]
-    data["variants"] += spectral["variants"]
-    data["seconds"] += spectral["seconds"]
-    files = figures(data, out_dir)
-    return data, files
-
-
-def html(data, out):
-    from ..report.html import esc, figures_html
-    figs = figures_html(data.get("files"))
-    bad = [p for p in data["points"] if p["state"] != "ok"]
-    rows = "".join(f"<tr><td>{esc(p['model'])}</td><td>{esc(p['variant'])}</td>"
-                   f"<td>{esc(p['parameter'])} = {p['value']:g}</td><td>{p['theta_deg']:g}°</td>"
-                   f"<td class='FAIL'>{esc(p['state'])}</td></tr>" for p in bad)
-    return (f"<h2 id='study-stability'>Study: stability</h2><p>States: ok, variance (relative "
-            f"standard error above {data['variance_limit']}), sampling (chi-square, mass, pdf "
-            f"or weight test fails), bias (the Monte Carlo albedo from "
-            f"{data.get('samples', 4096)} samples disagrees with the quadrature of eval by "
-            f"more than 1 %), energy (albedo above 1 by more than 1 %), non-finite.</p>{figs}"
-            f"<table><tr><th>model</th><th>variant</th><th>parameter</th><th>θi</th>"
-            f"<th>state</th></tr>{rows}</table>")
 
 
 def summary(data):

@@ -1,0 +1,280 @@
+"""Report pairs: ``[references]`` compares each material with its own reference."""
+
+import csv
+import json
+import os
+
+import pytest
+
+from brdfkit.errors import ParameterError
+from brdfkit.materials import resolve
+from brdfkit.report import load_spec, run_report
+from brdfkit.report import jobs as report_jobs
+from brdfkit.report import spec as report_spec
+from brdfkit.report.html import write_html
+from brdfkit.report.spec import check_spec, reference_of
+
+SHIPPED_DEFAULTS = report_spec._defaults
+BASE = {"materials": ["lambert", "diffuse", "phong-normalized"], "scenes": ["point"],
+        "checks": ["finite"], "studies": []}
+
+
+@pytest.fixture(autouse=True)
+def no_default_pairs(monkeypatch):
+    """These tests state every pair they expect: the shipped defaults' own table
+    (lambert = orennayar-0.3, ...) is left out (one test puts a table of its own in)."""
+    def defaults():
+        d = SHIPPED_DEFAULTS()
+        d.pop("references", None)
+        return d
+    monkeypatch.setattr(report_spec, "_defaults", defaults)
+
+
+def spec_with(**kw):
+    return check_spec({**BASE, **kw})
+
+
+def names(spec):
+    """{material: name of the material it is compared with, or None}."""
+    return {m.name: (lambda r: r and r.name)(reference_of(spec, m)) for m in spec["materials"]}
+
+
+# -- the spec ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("table, key", [
+    ({"nope": "ggx-0.1"}, r"references\.nope"),
+    ({"lambert": 3}, r"references\.lambert"),
+    ({"lambert": ["ggx-0.1"]}, r"references\.lambert"),
+    ({"lambert": "no-such-material"}, r"references\.lambert"),
+])
+def test_bad_references_name_the_key(table, key):
+    with pytest.raises(ParameterError, match=key):
+        spec_with(references=table)
+
+
+def test_an_unknown_key_lists_the_spec_materials():
+    with pytest.raises(ParameterError) as exc:
+        spec_with(references={"nope": "ggx-0.1"})
+    assert exc.value.name == "references.nope"
+    assert "keyed by one of the spec's material names: diffuse, lambert, phong-normalized" \
+        in str(exc.value)
+    assert "\n" not in str(exc.value)
+
+
+def test_references_must_be_a_table():
+    with pytest.raises(ParameterError, match="references"):
+        spec_with(references="ggx-0.1")
+
+
+def test_the_table_overrides_render_reference_and_empty_means_none():
+    spec = spec_with(references={"lambert": "beckmann-0.1", "diffuse": ""})
+    assert names(spec) == {"lambert": "beckmann-0.1", "diffuse": None,
+                           "phong-normalized": "ggx-0.1"}
+    none = spec_with(render={"reference": ""}, references={"lambert": "ggx-0.3"})
+    assert names(none) == {"lambert": "ggx-0.3", "diffuse": None, "phong-normalized": None}
+
+
+def test_a_reference_naming_a_spec_material_is_that_material():
+    grey = {"name": "grey", "bsdf": {"type": "diffuse", "reflectance": 0.5}}
+    spec = check_spec({**BASE, "materials": ["lambert", grey],
+                       "references": {"lambert": "grey"}, "render": {"reference": "grey"}})
+    g = spec["materials"][1]
+    assert spec["references"]["lambert"] is g
+    assert reference_of(spec, g) is None                  # its own reference: not compared
+    assert spec["render"]["reference"] is g
+
+
+def test_a_material_that_is_its_own_reference_is_not_compared():
+    spec = check_spec({**BASE, "materials": ["ggx-0.1", "lambert"]})   # reference ggx-0.1
+    assert names(spec) == {"ggx-0.1": None, "lambert": "ggx-0.1"}
+
+
+def test_the_default_spec_pairs_empirical_with_physical_models(monkeypatch):
+    """The shipped table: Lambert against Oren-Nayar, Phong and Blinn-Phong against the
+    microfacet models ([render] reference), gold against gold."""
+    monkeypatch.setattr(report_spec, "_defaults", SHIPPED_DEFAULTS)
+    spec = load_spec()
+    pairs = names(spec)
+    assert pairs["lambert"] == "orennayar-0.3"
+    for m in ("phong-normalized", "phong-brdf", "phong-lighting", "blinnphong-160"):
+        assert pairs[m] == "ggx-0.1"
+    assert pairs["phong-gold"] == pairs["blinnphong-gold"] == "gold-ggx-0.2"
+    assert pairs["ggx-0.1"] is pairs["gold-ggx-0.2"] is pairs["orennayar-0.3"] is None
+
+
+def test_the_user_table_adds_to_and_overrides_the_defaults(monkeypatch):
+    defaults = report_spec._defaults()
+    defaults["references"] = {"lambert": "diffuse", "phong-normalized": "ggx-0.1",
+                              "beckmann-0.3": "ggx-0.3"}     # not in the spec: ignored
+    monkeypatch.setattr(report_spec, "_defaults", lambda: defaults)
+    spec = spec_with(references={"phong-normalized": "beckmann-0.1"})
+    assert names(spec) == {"lambert": "diffuse", "diffuse": "ggx-0.1",
+                           "phong-normalized": "beckmann-0.1"}
+    spec = spec_with(references={"lambert": ""})
+    assert names(spec)["lambert"] is None
+
+
+def test_a_reference_file_is_relative_to_the_spec(tmp_path):
+    (tmp_path / "m.xml").write_text('<bsdf type="roughconductor" id="metal">'
+                                    '<float name="alpha" value="0.2"/></bsdf>')
+    (tmp_path / "s.toml").write_text(
+        'materials = ["lambert"]\nscenes = ["point"]\nchecks = []\nstudies = []\n'
+        '[references]\n"lambert" = "m.xml#metal"\n')
+    spec = load_spec(str(tmp_path / "s.toml"))
+    assert "roughconductor" in json.dumps(spec["references"]["lambert"].spec)
+
+
+# -- the job graph ---------------------------------------------------------------------
+
+def by_kind(job_list, kind):
+    return [j for j in job_list if j["kind"] == kind]
+
+
+def test_one_reference_job_per_distinct_reference_and_scene():
+    ggx3 = json.dumps(resolve("ggx-0.3").spec)          # the same BSDF, another name
+    spec = check_spec({**BASE, "scenes": ["point", "furnace"],
+                       "references": {"lambert": "ggx-0.3", "phong-normalized": ggx3}})
+    job_list = report_jobs.plan(spec)
+    refs = by_kind(job_list, "reference")
+    assert sorted(j["label"] for j in refs) == [
+        "reference ggx-0.1 in furnace", "reference ggx-0.1 in point",
+        "reference ggx-0.3 in furnace", "reference ggx-0.3 in point"]
+    ref_of = {(j["params"]["material"]["name"], j["params"]["scene"]["scene"]): j["hash"]
+              for j in refs}
+    for job in by_kind(job_list, "render"):
+        name, scene = job["params"]["material"]["name"], job["params"]["scene"]["scene"]
+        want = "ggx-0.1" if name == "diffuse" else "ggx-0.3"
+        assert job["deps"] == [ref_of[want, scene]], job["label"]
+
+
+def test_no_reference_means_no_dependency():
+    spec = check_spec({**BASE, "materials": ["ggx-0.1", "lambert"],
+                       "references": {"lambert": ""}})
+    job_list = report_jobs.plan(spec)
+    assert by_kind(job_list, "reference") == []
+    assert all(j["deps"] == [] for j in by_kind(job_list, "render"))
+
+
+def test_a_changed_reference_changes_only_what_depends_on_it():
+    before = report_jobs.plan(spec_with(references={"lambert": "ggx-0.3"}))
+    after = report_jobs.plan(spec_with(references={"lambert": "beckmann-0.3"}))
+    old, new = {j["hash"] for j in before}, {j["hash"] for j in after}
+    assert {j["label"] for j in before if j["hash"] not in new} == \
+        {"reference ggx-0.3 in point", "lambert in point"}
+    assert {j["label"] for j in after if j["hash"] not in old} == \
+        {"reference beckmann-0.3 in point", "lambert in point"}
+    assert len(before) == len(after)
+
+
+def test_without_a_table_the_hashes_are_those_of_a_single_reference():
+    # [references] absent: one reference job per scene, as before pairs
+    spec = spec_with()
+    refs = by_kind(report_jobs.plan(spec), "reference")
+    assert [j["label"] for j in refs] == ["reference ggx-0.1 in point"]
+
+
+# -- end to end --------------------------------------------------------------------------
+
+PAIRS = """
+name = "pairs"
+materials = ["lambert", "diffuse", "phong-normalized"]
+scenes = ["point"]
+checks = ["finite"]
+studies = []
+[render]
+spp = 4
+res = 16
+reference = "diffuse"
+reference_spp = 16
+[references]
+"phong-normalized" = "ggx-0.1"
+"lambert" = "diffuse"           # as [render] reference (overrides the shipped pair)
+"""
+
+
+@pytest.fixture(scope="module")
+def pairs_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("pairs")
+    path = tmp / "pairs.toml"
+    path.write_text(PAIRS)
+    out = str(tmp / "out")
+    doc = run_report(load_spec(str(path)), out=out, workers=2, progress=False)
+    return out, doc, str(path)
+
+
+def test_results_name_each_material_s_reference(pairs_run):
+    out, doc, _ = pairs_run
+    assert not doc["failures"], doc["failures"]
+    with open(os.path.join(out, "results.json")) as f:
+        saved = json.load(f)
+    mats = {m["name"]: m for m in saved["materials"]}
+    assert {n: m["reference"] for n, m in mats.items()} == {
+        "lambert": "diffuse", "diffuse": None, "phong-normalized": "ggx-0.1"}
+    assert mats["diffuse"]["reference_of"] == ["lambert", "diffuse"]
+    refs = saved["references"]
+    assert isinstance(refs, list)
+    assert sorted((r["material"], r["scene"]) for r in refs) == [
+        ("diffuse", "point"), ("ggx-0.1", "point")]
+    for r in refs:
+        assert r["status"] == "ok" and os.path.exists(os.path.join(out, r["png"]))
+        assert r["spp"] == 16
+    assert next(r for r in refs if r["material"] == "ggx-0.1")["reference_of"] == \
+        ["phong-normalized"]
+    for name in ("lambert", "phong-normalized"):
+        r = mats[name]["renders"]["point"]
+        assert r["metrics"]["delta_e2000_mean"] >= 0
+        assert os.path.exists(os.path.join(out, r["difference"]))
+    own = mats["diffuse"]["renders"]["point"]
+    assert own["status"] == "ok" and own["metrics"] is None and "difference" not in own
+    assert saved["spec"]["references"]["phong-normalized"]["name"] == "ggx-0.1"
+    with open(os.path.join(out, "renders.csv")) as f:
+        rows = {r["material"]: r for r in csv.DictReader(f)}
+    assert rows["lambert"]["reference"] == "diffuse" and rows["diffuse"]["reference"] == ""
+
+
+def test_the_page_shows_the_pairs(pairs_run):
+    out, _, _ = pairs_run
+    page = open(os.path.join(out, "index.html")).read()
+    assert 'id="pairs"' in page and "References (2)" in page
+    assert 'compared with <a href="#m-diffuse">diffuse</a>' in page
+    assert "compared with ggx-0.1" in page
+    assert 'this is the reference of: <a href="#m-lambert">lambert</a>' in page
+    assert "difference to ggx-0.1" in page
+    assert "could not be drawn" not in page
+
+
+def test_the_page_reads_a_results_json_from_before_pairs(pairs_run, tmp_path):
+    out, _, _ = pairs_run
+    with open(os.path.join(out, "results.json")) as f:
+        doc = json.load(f)
+    old = str(tmp_path / "old")
+    os.makedirs(old)
+    for m in doc["materials"]:          # the old shape: one reference, a dict by scene
+        m.pop("reference")
+        m.pop("reference_of")
+    doc["references"] = {r["scene"]: {k: v for k, v in r.items()
+                                      if k not in ("scene", "bsdf", "reference_of")}
+                         for r in doc["references"] if r["material"] == "diffuse"}
+    doc["spec"].pop("references")
+    with open(os.path.join(old, "results.json"), "w") as f:
+        json.dump(doc, f)
+    write_html(old)
+    page = open(os.path.join(old, "index.html")).read()
+    assert "could not be drawn" not in page
+    assert "Reference: diffuse" in page and 'id="pairs"' in page
+    assert 'compared with <a href="#m-diffuse">diffuse</a>' in page
+
+
+def test_changing_one_reference_recomputes_only_its_renders(pairs_run, tmp_path):
+    out, _, path = pairs_run
+    import shutil
+    copy = str(tmp_path / "copy")
+    shutil.copytree(out, copy)
+    text = open(path).read().replace('"phong-normalized" = "ggx-0.1"',
+                                     '"phong-normalized" = "ggx-0.3"')
+    (tmp_path / "changed.toml").write_text(text)
+    doc = run_report(load_spec(str(tmp_path / "changed.toml")), out=copy, workers=1,
+                     progress=False)
+    assert doc["run"]["jobs"]["computed"] == 2       # the new reference and one render
+    assert {m["name"]: m["reference"] for m in doc["materials"]}["phong-normalized"] == \
+        "ggx-0.3"
