@@ -148,11 +148,13 @@ def cmd_check(args):
 
 def cmd_scenes(args):
     from .scenes import SCENE_DIR, available, defaults
-    for name, text in available().items():
-        print(f"{name:<13}{text}")
+    listed = available()
+    width = max([len(n) for n in listed] + [11]) + 2
+    for name, text in listed.items():
+        print(f"{name:<{width}}{text}")
         if args.verbose:
             params = ", ".join(f"{k}={v}" for k, v in defaults(name).items())
-            print(f"{'':<13}parameters: {params}")
+            print(f"{'':<{width}}parameters: {params}")
     print(f"\n(scene files in {SCENE_DIR}; pass your own with --scene FILE.xml)")
     return 0
 
@@ -234,16 +236,46 @@ def _study_settings(args):
     if args.study == "convergence":
         return {"scene": args.scene, "materials": tuple(resolve(m) for m in args.materials),
                 "strategies": tuple(args.strategies) if args.strategies else None,
-                "res": args.res, "reference_spp": args.reference_spp}
+                "res": args.res, "reference_spp": args.reference_spp,
+                "target": args.target, "repeats": args.repeats,
+                "references": _reference_pairs(args.references)}
     if args.study == "stability":
         from .variant import working_variants
         return {"variants": tuple(args.variants or [v for v in working_variants()
                                                     if not v.startswith("scalar_")])}
     if args.study == "fit":
+        scene = args.scene[0] if args.scene and len(args.scene) == 1 else \
+            (tuple(args.scene) if args.scene else None)
         return {"references": tuple(resolve(m) for m in args.references),
-                "max_theta": args.max_theta, "fit_kd": args.fit_kd, "model": args.model}
-    return {"scene": args.scene, "reference": resolve(args.reference),
-            "tolerance": args.tolerance}
+                "max_theta": args.max_theta, "fit_kd": args.fit_kd, "model": args.model,
+                "space": args.space, "scene": scene, "spp": args.spp, "res": args.res,
+                "iterations": args.iterations, "reference_spp": args.reference_spp}
+    from .studies.base import check_scene
+    for scene in args.scene:            # a bad --scene fails here, before any work
+        check_scene(lambda field: "--scene", "scene", scene)
+    given = {"target": args.target, "res": args.res, "reference_spp": args.reference_spp,
+             "repeats": args.repeats}          # None: the Config's default
+    return {"scenes": tuple(args.scene),
+            "references": tuple(resolve(m) for m in args.references),
+            "tolerance": args.tolerance, **{k: v for k, v in given.items() if v is not None}}
+
+
+def _reference_pairs(pairs):
+    """``--reference MATERIAL=REFERENCE`` pairs as ``{material name: Material}``."""
+    from .errors import ParameterError
+    from .materials import resolve
+    out = {}
+    for pair in pairs or ():
+        name, sep, ref = pair.partition("=")
+        if not sep or not name or not ref:
+            raise ParameterError("--reference", pair, "MATERIAL=REFERENCE: a study "
+                                 "material's name, '=', and its exact reference (a material "
+                                 "as on the command line), e.g. lambert=orennayar-0.3")
+        try:
+            out[name] = resolve(ref)
+        except ParameterError as exc:
+            raise ParameterError(f"--reference {name}", ref, exc.allowed) from None
+    return out
 
 
 def cmd_study(args):
@@ -378,8 +410,16 @@ def build_parser():
     q.add_argument("--strategies", nargs="+", metavar="S",
                    help="lobe cosine uniform emitter bsdf mis (default: all that apply)")
     q.add_argument("--res", type=_positive_int("--res", 4, 4096), default=64)
-    q.add_argument("--reference-spp", type=_positive_int("--reference-spp", 1, 1 << 20),
+    q.add_argument("--reference-spp", type=_positive_int("--reference-spp", 2, 1 << 20),
                    default=4096)
+    q.add_argument("--target", type=_nonneg_float("--target"), default=1e-3,
+                   help="relMSE of the time to error (default 1e-3)")
+    q.add_argument("--reference", "--references", dest="references", action="append",
+                   metavar="MATERIAL=REFERENCE",
+                   help="an exact reference of a material, for its bias floor and the "
+                        "crossover time (repeatable)")
+    q.add_argument("--repeats", type=_positive_int("--repeats", 2, 64), default=3,
+                   help="timed renders (of >= 0.25 s) per series (default 3)")
     q.add_argument("materials", nargs="+", metavar="MATERIAL")
     q = studies.add_parser("stability", parents=[common],
                            help="where models and strategies fail, over parameters and angles")
@@ -392,12 +432,35 @@ def build_parser():
     q.add_argument("--fit-kd", action="store_true", help="fit kd too (kd + ks <= 1)")
     q.add_argument("--model", default="phong", metavar="NAME",
                    help="the empirical model to fit (default phong)")
+    q.add_argument("--space", choices=("brdf", "image", "both"), default="brdf",
+                   help="fit in BRDF space (default), to the reference's image in --scene by "
+                        "differentiable rendering, or both")
+    q.add_argument("--scene", action="append", metavar="S",
+                   help="the scene of the image fit and of every fit's image error (ΔE2000); "
+                        "may be given several times")
+    q.add_argument("--spp", type=_positive_int("--spp", 1, 1 << 20), default=16,
+                   help="samples per pixel of the image fit's renders (default 16)")
+    q.add_argument("--res", type=_positive_int("--res", 4, 4096), default=32,
+                   help="image width and height of the image fit and errors (default 32)")
+    q.add_argument("--iterations", type=_positive_int("--iterations", 1, 1000), default=20,
+                   help="the image fit's L-BFGS-B iterations at most (default 20)")
+    q.add_argument("--reference-spp", type=_positive_int("--reference-spp", 1, 1 << 20),
+                   default=256, help="spp of the converged renders (default 256)")
     q.add_argument("references", nargs="+", metavar="REFERENCE")
     q = studies.add_parser("select", parents=[common],
-                           help="the cheapest model within a ΔE2000 tolerance in a scene")
-    q.add_argument("--scene", required=True)
+                           help="per reference and scene, the cheapest model (by time to a "
+                                "noise target) within a ΔE2000 tolerance")
+    q.add_argument("--scene", action="append", required=True, metavar="SCENE",
+                   help="a scene name or XML file (repeatable: one column each)")
     q.add_argument("--tolerance", type=_nonneg_float("--tolerance"), required=True)
-    q.add_argument("reference", metavar="REFERENCE")
+    q.add_argument("--target", type=_nonneg_float("--target"),
+                   help="relMSE noise target of the cost (default 1e-3)")
+    q.add_argument("--res", type=_positive_int("--res", 4, 4096), help="default 32")
+    q.add_argument("--reference-spp", type=_positive_int("--reference-spp", 2, 1 << 20),
+                   help="spp of the converged renders (default 256)")
+    q.add_argument("--repeats", type=_positive_int("--repeats", 1),
+                   help="timed renders per code path and scene (default 2)")
+    q.add_argument("references", nargs="+", metavar="REFERENCE")
     for q in (p,):
         q.set_defaults(func=cmd_study)
     return parser
@@ -424,5 +487,16 @@ def main(argv=None):
         return EXIT_ERROR
 
 
+def console():
+    """The ``brdfkit`` command: :func:`main`, then exit with its code.  Once main has
+    returned, the outcome is decided and written: a Ctrl-C that arrives while the
+    interpreter exits (Dask's and the process pool's exit handlers run then) is
+    ignored, so that it cannot turn the exit code into a death by SIGINT."""
+    import signal
+    code = main()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

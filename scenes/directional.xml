@@ -1,4 +1,4 @@
-<!-- brdfkit: A sphere under one directional light (a light at infinity, from the upper left). -->
+<!-- brdfkit: A sphere under one directional light (the lecture's directional light: a light at infinity, from the upper left). -->
 <scene version="3.0.0">
     <default name="spp" value="64"/>
     <default name="res" value="128"/>

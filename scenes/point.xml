@@ -1,4 +1,4 @@
-<!-- brdfkit: A sphere under one point light at a finite position (upper left, in front). -->
+<!-- brdfkit: A sphere under one point light (the lecture's point light) at a finite position (upper left, in front). -->
 <scene version="3.0.0">
     <default name="spp" value="64"/>
     <default name="res" value="128"/>

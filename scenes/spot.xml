@@ -1,4 +1,4 @@
-<!-- brdfkit: A sphere under one spotlight (position, direction, cut-off angle). -->
+<!-- brdfkit: A sphere under one spotlight (the lecture's spot light: position, direction, cut-off angle). -->
 <scene version="3.0.0">
     <default name="spp" value="64"/>
     <default name="res" value="128"/>

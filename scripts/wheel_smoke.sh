@@ -82,7 +82,7 @@ step "brdfkit doctor";    "$bk" doctor >doctor.txt;   cat doctor.txt
 step "brdfkit materials"; "$bk" materials >materials.txt
 grep -q "^lambert" materials.txt || fail "lambert not in brdfkit materials"
 step "brdfkit scenes";    "$bk" scenes >scenes.txt;   cat scenes.txt
-for s in directional point spot ambient furnace; do
+for s in directional point spot studio sky interreflection furnace; do
     grep -q "^$s " scenes.txt || fail "scene $s not listed by brdfkit scenes"
 done
 step "brdfkit check";     "$bk" check lambert ggx-0.1 --json check.json

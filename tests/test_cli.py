@@ -102,8 +102,9 @@ def test_materials_and_scenes_list_their_entries(capsys):
                  "ggx-0.1", "beckmann-0.3", "roughplastic"):
         assert name in out
     code, out, _ = run(["scenes"], capsys)
-    for name in ("directional", "point", "spot", "ambient", "furnace"):
+    for name in ("directional", "point", "spot", "studio", "sky", "interreflection", "furnace"):
         assert name in out
+    assert not any(line.split()[:1] == ["ambient"] for line in out.splitlines())  # in studio
 
 
 def test_render_writes_images_panel_and_metrics(tmp_path, capsys):

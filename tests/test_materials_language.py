@@ -170,7 +170,7 @@ def test_render_accepts_every_form(files, tmp_path, capsys, monkeypatch):
 def test_study_convergence_accepts_every_form(files, tmp_path, capsys):
     path = tmp_path / "c.json"
     typed = [t for t, _ in forms(files)]
-    code, out, err = run(["study", "convergence", "--scene", "ambient", "--res", "8",
+    code, out, err = run(["study", "convergence", "--scene", "studio", "--res", "8",
                           "--reference-spp", "16", "--strategies", "mis", *imports(files),
                           "--out", str(tmp_path / "fig"), "--json", str(path), *typed], capsys)
     assert code == 0, out + err
@@ -267,7 +267,7 @@ def bad_forms(f):
 @pytest.mark.parametrize("command", [
     ["check"],
     ["render", "--scene", "point", "--spp", "4", "--res", "8"],
-    ["study", "convergence", "--scene", "ambient", "--res", "8"],
+    ["study", "convergence", "--scene", "studio", "--res", "8"],
     ["study", "fit"],
 ])
 def test_every_command_refuses_bad_materials_with_exit_2_and_one_line(command, files, tmp_path,

@@ -88,7 +88,8 @@ def test_furnace_pixels_equal_the_directional_albedo(spec, far_from_one):
 
 
 @pytest.mark.parametrize("variant", ["scalar_rgb", "llvm_ad_rgb"])
-@pytest.mark.parametrize("scene", ["directional", "point", "spot", "ambient", "furnace"])
+@pytest.mark.parametrize("scene", ["directional", "point", "spot", "studio", "sky",
+                                   "interreflection", "furnace"])
 def test_every_scene_loads_and_renders(variant, scene):
     brdfkit.set_variant(variant)
     for name in ("lambert", "phong-normalized"):

@@ -137,14 +137,14 @@ def test_bad_specs_name_the_key(tmp_path, text, key):
         load_spec(spec_file(tmp_path, text))
 
 
-def test_the_default_spec_names_the_issue_materials_and_every_scene():
+def test_the_default_spec_names_the_issue_materials_and_its_scenes():
     spec = load_spec()
     names = [m.name for m in spec["materials"]]
     for n in ("lambert", "orennayar-0.3", "phong-normalized", "phong-brdf", "phong-lighting",
               "blinnphong-160", "ggx-0.1", "ggx-0.3", "beckmann-0.1", "beckmann-0.3",
               "phong-gold", "blinnphong-gold", "gold-ggx-0.2"):
         assert n in names
-    assert spec["scenes"] == ["directional", "point", "spot", "ambient", "furnace"]
+    assert spec["scenes"] == ["point", "studio", "sky", "interreflection", "furnace"]
 
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium is not installed")

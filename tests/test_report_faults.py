@@ -629,7 +629,7 @@ def test_a_fit_that_does_not_converge_says_so_and_exits_1(tmp_path, capsys):
 
 
 def test_a_convergence_study_with_no_applicable_strategy_is_exit_2(tmp_path, capsys):
-    code = main(["study", "convergence", "--scene", "ambient", "--strategies", "lobe",
+    code = main(["study", "convergence", "--scene", "studio", "--strategies", "lobe",
                  "--out", str(tmp_path), "ggx-0.1"])
     err = capsys.readouterr().err
     assert code == 2 and "ggx-0.1" in err and "mis" in err

@@ -14,32 +14,7 @@ SHARP = {"type": "phong", "exponent": 1000, "diffuse_reflectance": 0.1,
          "specular_reflectance": 0.8}
 
 
-@pytest.fixture(scope="module")
-def conv(tmp_path_factory):
-    import brdfkit
-    brdfkit.set_variant("llvm_ad_rgb")
-    return convergence.run(convergence.Config(
-        scene="ambient", materials=(resolve("lambert"), resolve(SHARP)),
-        strategies=("lobe", "cosine", "uniform", "mis"), res=48, reference_spp=2048))
-
-
-def test_unbiased_strategies_converge_as_one_over_spp(conv):
-    for s in conv["series"]:
-        if s["strategy"] in ("lobe", "mis") or s["material"] == "lambert":
-            assert s["slope"] == pytest.approx(-1, abs=0.15), s
-
-
-def test_uniform_sampling_of_a_sharp_lobe_has_far_higher_variance(conv):
-    by = {(s["material"], s["strategy"]): s for s in conv["series"]}
-    name = resolve(SHARP).name
-    lobe, uniform = by[(name, "lobe")], by[(name, "uniform")]
-    assert all(u > 100 * l for u, l in zip(uniform["relmse"], lobe["relmse"]))
-
-
-def test_pareto_front_is_not_dominated(conv):
-    pts = [(t, e) for s in conv["series"] for t, e in zip(s["seconds"], s["relmse"])]
-    for p in conv["pareto"]:
-        assert not any(t < p["seconds"] and e < p["relmse"] for t, e in pts)
+# The convergence study's own tests are in tests/test_convergence.py.
 
 
 def test_fitted_exponent_falls_as_roughness_grows():
@@ -55,19 +30,6 @@ def test_fitted_exponent_falls_as_roughness_grows():
     for f in fits:
         r = f["residual"]["relative_l2"]
         assert r[-1] > 2 * min(r)
-
-
-def test_select_picks_lambert_for_diffuse_and_never_for_a_sharp_metal():
-    d = select.run(select.Config(scene="point", reference=resolve("diffuse"), tolerance=2.0,
-                                 reference_spp=256))
-    assert d["recommended"]["model"] == "lambert"
-    for metal in ("ggx-0.1", {"type": "roughconductor", "distribution": "ggx", "alpha": 0.05,
-                              "material": "none"}):
-        d = select.run(select.Config(scene="point", reference=resolve(metal), tolerance=2.0,
-                                     reference_spp=256))
-        assert d["recommended"] is None or d["recommended"]["model"] != "lambert"
-        lam = next(c for c in d["candidates"] if c["model"] == "lambert")
-        assert lam["error"] > 2.0
 
 
 def test_stability_marks_the_lighting_form_at_grazing_and_not_a_correct_sharp_lobe():
@@ -114,13 +76,14 @@ def run_cli(args, capsys):
 
 def test_cli_study_json_shapes(tmp_path, capsys):
     j = tmp_path / "c.json"
-    code, _ = run_cli(["study", "convergence", "--scene", "ambient", "--res", "16",
+    code, _ = run_cli(["study", "convergence", "--scene", "studio", "--res", "16",
                        "--reference-spp", "256", "--strategies", "lobe", "uniform",
                        "--out", str(tmp_path / "c"), "--json", str(j), "phong-normalized"],
                       capsys)
     assert code == 0
     s = json.loads(j.read_text())["series"][0]
-    assert set(s) >= {"material", "strategy", "spp", "seconds", "relmse"}
+    assert set(s) >= {"material", "strategy", "spp", "seconds", "relmse", "seconds_per_spp",
+                      "time_to_error", "noise_constant", "target"}
     assert os.path.exists(tmp_path / "c" / "convergence-error-time.png")
     j = tmp_path / "f.json"
     code, _ = run_cli(["study", "fit", "--max-theta", "45", "--json", str(j), "--out",
@@ -128,12 +91,6 @@ def test_cli_study_json_shapes(tmp_path, capsys):
     f = json.loads(j.read_text())["fits"][0]
     assert code == 0 and set(f) >= {"reference", "alpha", "exponent", "specular_reflectance",
                                     "diffuse_reflectance", "error"}
-    j = tmp_path / "s.json"
-    code, out = run_cli(["study", "select", "--scene", "point", "--tolerance", "3", "--json",
-                         str(j), "--out", str(tmp_path / "s"), "diffuse"], capsys)
-    d = json.loads(j.read_text())
-    assert code == 0 and set(d["recommended"]) >= {"model", "params", "error", "seconds"}
-    assert len(d["candidates"]) >= 6 and "recommended: lambert" in out.out
 
 
 @pytest.mark.parametrize("args, needle", [
@@ -141,8 +98,6 @@ def test_cli_study_json_shapes(tmp_path, capsys):
     (["study", "convergence", "--scene", "point", "lambert", "--strategies", "magic"],
      "--strategies"),
     (["study", "fit", "--max-theta", "90", "ggx-0.1"], "--max-theta"),
-    (["study", "select", "--scene", "point", "--tolerance", "0", "diffuse"], "--tolerance"),
-    (["study", "select", "--scene", "point", "--tolerance", "1", "nope"], "catalog name"),
     (["study", "dance"], "invalid choice"),
 ])
 def test_cli_study_bad_input_exits_2(args, needle, capsys):
@@ -169,11 +124,6 @@ def test_a_report_renders_its_studies(tmp_path):
 # -- the studies' interface: typed configs, report settings, no import cycle ------------------
 
 @pytest.mark.parametrize("make, prefix, name", [
-    (lambda: select.Config(reference=resolve("diffuse"), tolerance=-1), "studies.select",
-     "studies.select.tolerance"),
-    (lambda: select.Config(reference=resolve("diffuse"), tolerance=0), "--", "--tolerance"),
-    (lambda: select.Config(reference=resolve("diffuse"), repeats=0), None, "repeats"),
-    (lambda: select.Config(), "studies.select", "studies.select.reference"),
     (lambda: convergence.Config(materials=(resolve("lambert"),), res=2), "--", "--res"),
     (lambda: convergence.Config(materials=(resolve("lambert"),), reference_spp=0), "--",
      "--reference-spp"),
@@ -203,17 +153,17 @@ def test_config_check_errors_name_the_parameter(make, prefix, name):
 def test_default_configs_check():
     for c in (convergence.Config(materials=(resolve("lambert"),)), stability.Config(),
               fit.Config(references=(resolve("ggx-0.1"),)),
-              select.Config(reference=resolve("diffuse"))):
+              select.Config(references=(resolve("diffuse"),))):
         assert c.check() is c
 
 
 def test_an_empty_settings_table_is_the_reports_defaults():
     mats = [resolve(m) for m in ("lambert", "phong-brdf", "ggx-0.3", "diffuse", "ggx-0.1")]
     c = convergence.Config.from_settings({}, mats, 3)
-    assert (c.scene, c.spp, c.res, c.reference_spp, c.seed) == \
-        ("ambient", (8, 16, 32, 64, 128), 64, 2048, 3)
+    assert (c.scene, c.spp, c.res, c.reference_spp, c.seed, c.target, c.repeats,
+            c.references) == ("studio", (8, 16, 32, 64, 128), 64, 3072, 3, 1e-3, 3, {})
     assert c.materials == tuple(mats)
-    assert [c.wanted(m) for m in mats] == [("lobe", "uniform"), ("lobe", "uniform"), ("mis",),
+    assert [c.wanted(m) for m in mats] == [("lobe",), ("lobe", "uniform"), ("mis",),
                                           ("mis",), ("mis",)]
     s = stability.Config.from_settings({}, mats, 3)
     assert s == stability.Config(plugin_variants=("llvm_ad_spectral",), seed=3)
@@ -224,16 +174,13 @@ def test_an_empty_settings_table_is_the_reports_defaults():
     from brdfkit.materials import CATALOG
     assert [r.name for r in f.references] == [n for n, (spec, _) in CATALOG.items()
                                               if spec["type"] == "roughconductor"]
-    c = select.Config.from_settings({}, mats, 3)
-    assert (c.scene, c.reference.name, c.tolerance, c.spp, c.reference_spp, c.res,
-            c.repeats, c.seed) == ("point", "ggx-0.3", 2.0, 64, 512, 64, 5, 3)
-    assert select.Config.from_settings({}, [resolve("diffuse")], 0).reference.name == "diffuse"
 
 
 def test_settings_are_converted_to_the_fields_types():
     mats = [resolve("lambert")]
-    c = select.Config.from_settings({"reference": "ggx-0.1", "tolerance": 3, "spp": 8}, mats, 0)
-    assert c.reference.name == "ggx-0.1" and c.tolerance == 3.0 and c.spp == 8
+    c = select.Config.from_settings({"references": ["ggx-0.1"], "tolerance": 3, "res": 8},
+                                    mats, 0)
+    assert c.references[0].name == "ggx-0.1" and c.tolerance == 3.0 and c.res == 8
     c = convergence.Config.from_settings({"strategies": {"lambert": ["mis"]}, "spp": [2, 4]},
                                          mats, 0)
     assert c.wanted(mats[0]) == ("mis",) and c.spp == (2, 4)
@@ -254,7 +201,7 @@ def spec_file(tmp_path, studies):
 @pytest.mark.parametrize("studies, name, needle", [
     ("[studies.select]\ntolerance = -1", "studies.select.tolerance", "> 0"),
     ("[studies.select]\ntolerence = 2.0", "studies.select.tolerence",
-     "one of the keys scene, reference, tolerance"),
+     "one of the keys references, scenes, tolerance"),
     ('[studies.convergence]\nres = "big"', "studies.convergence.res", "an integer"),
     ('[studies.convergence]\nstrategies = ["lobe"]', "studies.convergence.strategies",
      "ggx-0.3"),
@@ -278,9 +225,9 @@ def test_study_lists_and_tables_normalise_to_settings(tmp_path):
     spec = load_spec(spec_file(tmp_path, 'studies = ["fit", "select"]'))
     assert spec["studies"] == {"fit": {}, "select": {}}
     spec = load_spec(spec_file(tmp_path, '[studies.stability]\n[studies.select]\n'
-                                         'reference = "diffuse"\ntolerance = 3.0'))
+                                         'references = ["diffuse"]\ntolerance = 3.0'))
     assert spec["studies"] == {"stability": {}, "select": {
-        "reference": {"name": "diffuse", "bsdf": resolve("diffuse").spec}, "tolerance": 3.0}}
+        "references": [{"name": "diffuse", "bsdf": resolve("diffuse").spec}], "tolerance": 3.0}}
     assert list(load_spec()["studies"]) == ["convergence", "stability", "fit", "select"]
 
 
@@ -389,3 +336,18 @@ def test_convergence_default_strategies_follow_the_tables_materials():
     c = convergence.Config.from_settings({"materials": ["ggx-0.1", "phong-brdf"]},
                                          [resolve("lambert")], 0)
     assert [c.wanted(m) for m in c.materials] == [("mis",), ("lobe", "uniform")]
+
+
+def test_stability_heat_map_axes_are_the_points_own():
+    """A sub-grid sweep (the spectral pass: every other value and angle) is drawn on
+    its own axes, not on the full grid's with unmeasured cells shown as "ok"."""
+    pts = [{"value": v, "theta_deg": a, "state": "variance" if v > 100 else "ok"}
+           for v in (1.0, 150.0) for a in (0.0, 85.0)]
+    values, angles, grid = stability.state_grid(pts)
+    assert values == [1.0, 150.0] and angles == [0.0, 85.0]
+    assert grid.tolist() == [[0, STATES_VARIANCE], [0, STATES_VARIANCE]]
+    _, _, sparse = stability.state_grid(pts[:3])
+    assert np.isnan(sparse[1, 1]) and sparse[0, 1] == STATES_VARIANCE
+
+
+STATES_VARIANCE = stability.STATES.index("variance")

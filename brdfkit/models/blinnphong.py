@@ -10,8 +10,8 @@ pictures", SIGGRAPH 1977.  B. Walter et al., "Microfacet models for refraction
 through rough surfaces", EGSR 2007.
 """
 
-from .base import FitParam, FitSpec, Model, Parameter, Preset, Sweep, mean, rgb
-from .phong import EXPONENTS, GOLD_F0
+from .base import Model, Preset, Sweep, mean, rgb
+from .phong import EXPONENT, GOLD_F0, REFLECTANCES, SAMPLING, STRATEGIES, lobe_fit
 
 
 def walter_exponent(alpha):
@@ -32,15 +32,8 @@ MODEL = Model(
     name="blinnphong", plugin="blinnphong", family="empirical", lobe="half-vector",
     description="Blinn-Phong: cos^n lobe of the half vector (brdfkit plugin)",
     references="Blinn, SIGGRAPH 1977; Walter et al., EGSR 2007",
-    parameters=(
-        Parameter("diffuse_reflectance", "color", 0.5, "kd", low=0.0),
-        Parameter("specular_reflectance", "color", 0.2, "ks", low=0.0),
-        Parameter("exponent", "float", 30.0, "n", low=0.0, high=3.4e38, sweep=EXPONENTS),
-        Parameter("sampling", "string", "mixture", "the sampling strategy",
-                  choices=("mixture", "cosine", "uniform")),
-    ),
-    strategies={"lobe": {"sampling": "mixture"}, "cosine": {"sampling": "cosine"},
-                "uniform": {"sampling": "uniform"}},
+    parameters=(*REFLECTANCES, EXPONENT, SAMPLING),
+    strategies=STRATEGIES,
     sweeps=(Sweep("blinnphong / lobe", "exponent", {"sampling": "mixture"}),),
     presets=(
         Preset("blinnphong-160", {"exponent": 160, "diffuse_reflectance": 0.5,
@@ -53,13 +46,7 @@ MODEL = Model(
                "Blinn-Phong in gold's colour: ks = Au's F0, n = 48 (Walter's match of "
                "alpha 0.2)"),
     ),
-    fit=FitSpec(
-        free=(FitParam("exponent", "exponent", 1.0, 1e5, "log", 100.0),
-              FitParam("specular_reflectance", "specular_reflectance.value", 0.0, 1.0),
-              FitParam("diffuse_reflectance", "diffuse_reflectance.value", 0.0, 1.0)),
-        optional=("diffuse_reflectance",),
-        budget=("specular_reflectance", "diffuse_reflectance"),
-        from_roughness=lambda alpha: {"exponent": walter_exponent(alpha)},
-        prediction="n = 2/alpha^2 - 2 (Walter et al. 2007)"),
+    fit=lobe_fit(100.0, lambda alpha: {"exponent": walter_exponent(alpha)},
+                 "n = 2/alpha^2 - 2 (Walter et al. 2007)"),
     albedo=_albedo,
 )

@@ -67,21 +67,38 @@ def _equivalents(p):
 
 _PHONG = {"exponent": 40, "diffuse_reflectance": 0.5, "specular_reflectance": 0.3}
 
+#: The parameters, strategies and fit that Phong and Blinn-Phong share: a diffuse term
+#: plus a cos^n lobe (about the mirror direction or the half vector).
+REFLECTANCES = (Parameter("diffuse_reflectance", "color", 0.5, "kd", low=0.0),
+                Parameter("specular_reflectance", "color", 0.2, "ks", low=0.0))
+EXPONENT = Parameter("exponent", "float", 30.0, "n", low=0.0, high=3.4e38, sweep=EXPONENTS)
+SAMPLING = Parameter("sampling", "string", "mixture", "the sampling strategy",
+                     choices=("mixture", "cosine", "uniform"))
+STRATEGIES = {"lobe": {"sampling": "mixture"}, "cosine": {"sampling": "cosine"},
+              "uniform": {"sampling": "uniform"}}
+
+
+def lobe_fit(initial_exponent, from_roughness, prediction, fixed=None):
+    """The fit of a diffuse + cos^n lobe model: (n, ks, kd), n on a log scale in
+    [1, 1e5], kd + ks <= 1, kd fitted only when asked."""
+    return FitSpec(
+        free=(FitParam("exponent", "exponent", 1.0, 1e5, "log", initial_exponent),
+              FitParam("specular_reflectance", "specular_reflectance.value", 0.0, 1.0),
+              FitParam("diffuse_reflectance", "diffuse_reflectance.value", 0.0, 1.0)),
+        fixed=fixed or {}, optional=("diffuse_reflectance",),
+        budget=("specular_reflectance", "diffuse_reflectance"),
+        from_roughness=from_roughness, prediction=prediction)
+
+
 MODEL = Model(
     name="phong", plugin="phong", family="empirical", lobe="mirror-lobe",
     description="Phong: cos^n lobe about the mirror direction (brdfkit plugin)",
     references="Phong, CACM 1975; Lafortune & Willems 1994",
-    parameters=(
-        Parameter("diffuse_reflectance", "color", 0.5, "kd", low=0.0),
-        Parameter("specular_reflectance", "color", 0.2, "ks", low=0.0),
-        Parameter("exponent", "float", 30.0, "n", low=0.0, high=3.4e38, sweep=EXPONENTS),
-        Parameter("form", "string", "normalized", "normalisation",
-                  choices=("normalized", "brdf", "lighting")),
-        Parameter("sampling", "string", "mixture", "the sampling strategy",
-                  choices=("mixture", "cosine", "uniform")),
-    ),
-    strategies={"lobe": {"sampling": "mixture"}, "cosine": {"sampling": "cosine"},
-                "uniform": {"sampling": "uniform"}},
+    parameters=(*REFLECTANCES, EXPONENT,
+                Parameter("form", "string", "normalized", "normalisation",
+                          choices=("normalized", "brdf", "lighting")),
+                SAMPLING),
+    strategies=STRATEGIES,
     sweeps=tuple(Sweep(f"phong {form} / {name}", "exponent",
                        {"form": form, "sampling": sampling})
                  for form, name, sampling in (
@@ -101,13 +118,8 @@ MODEL = Model(
                "Phong normalised in gold's colour: ks = Au's F0, n = 12 "
                "(mirror-lobe match of alpha 0.2)"),
     ),
-    fit=FitSpec(
-        free=(FitParam("exponent", "exponent", 1.0, 1e5, "log", 30.0),
-              FitParam("specular_reflectance", "specular_reflectance.value", 0.0, 1.0),
-              FitParam("diffuse_reflectance", "diffuse_reflectance.value", 0.0, 1.0)),
-        fixed={"form": "normalized"}, optional=("diffuse_reflectance",),
-        budget=("specular_reflectance", "diffuse_reflectance"),
-        from_roughness=lambda alpha: {"exponent": mirror_exponent(alpha)},
-        prediction="n = (alpha^-2 - 1)/2 (Walter's mapping for a mirror lobe)"),
+    fit=lobe_fit(30.0, lambda alpha: {"exponent": mirror_exponent(alpha)},
+                 "n = (alpha^-2 - 1)/2 (Walter's mapping for a mirror lobe)",
+                 fixed={"form": "normalized"}),
     albedo=_albedo, equivalents=_equivalents,
 )

@@ -114,11 +114,15 @@ def plan(spec):
     studies = spec["studies"]
     if not isinstance(studies, dict):          # a list of names: the default settings
         studies = {s: {} for s in studies}
+    from ..studies import module
     for study, settings in studies.items():
-        jobs.append(job_("study", f"study {study}",
-                         {"variant": variant, "study": study, "settings": settings,
-                          "materials": [_material_params(m) for m in spec["materials"]],
-                          "seed": seeds[0]}))
+        params = {"variant": variant, "study": study, "settings": settings,
+                  "materials": [_material_params(m) for m in spec["materials"]],
+                  "seed": seeds[0]}
+        # A study with a `scenes` setting that its table leaves out runs the report's.
+        if "scenes" in module(study).Config.__dataclass_fields__ and "scenes" not in settings:
+            params["scenes"] = list(spec["scenes"])
+        jobs.append(job_("study", f"study {study}", params))
     return jobs
 
 
@@ -322,7 +326,9 @@ def _run_study(job, tmp, out):
     p = job["params"]
     mod = module(p["study"])
     mats = [_material(m) for m in p["materials"]]
-    cfg = mod.Config.from_settings(p.get("settings", {}), mats, p["seed"],
+    settings = {"scenes": p["scenes"], **p.get("settings", {})} if "scenes" in p else \
+        p.get("settings", {})
+    cfg = mod.Config.from_settings(settings, mats, p["seed"],
                                    prefix=f"studies.{p['study']}")
     data = mod.run(cfg)
     return data, mod.figures(data, tmp)

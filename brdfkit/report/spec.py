@@ -56,7 +56,7 @@ stability, fit, select), each run with the report's defaults, or a table of tabl
 one per study to run, holding its settings::
 
     [studies.select]
-    scene = "point"
+    scenes = ["point", "furnace"]
     tolerance = 2.0
     [studies.stability]                # no keys: the report's defaults
 
@@ -64,20 +64,32 @@ A table's keys are the fields of the study's ``Config`` (:mod:`brdfkit.studies`;
 any other key is an error naming it), with values of the fields' types (lists for
 tuples; a material as in ``materials``: a string or a ``{name, bsdf}`` table):
 
-* ``convergence``: ``scene`` ("ambient"), ``materials`` (the report's), ``strategies``
+* ``convergence``: ``scene`` ("studio"), ``materials`` (the report's), ``strategies``
   (a list for every material, or a table ``{material name = [...]}``; default per
-  material: ``["lobe", "uniform"]`` for the phong and lambert plugins, ``["mis"]``
-  otherwise), ``spp`` ([8, 16, 32, 64, 128]), ``res`` (64), ``reference_spp``
-  (2048), ``seed``;
+  material: the plugin's own ``lobe`` (and ``uniform`` for a lobe that is not
+  diffuse) where the registry gives the plugin strategies, ``["mis"]`` otherwise),
+  ``references`` (a table ``{material name = exact reference}``: the bias floors and
+  crossovers), ``spp`` ([8, 16, 32, 64, 128]), ``res`` (64), ``reference_spp`` (4096),
+  ``target`` (1e-3, relMSE), ``repeats`` (3 timed renders), ``seed``;
 * ``stability``: ``models`` (every one of ``stability.MODELS``), ``exponents``,
   ``roughness``, ``angles``, ``variants`` (["llvm_ad_rgb"]), ``plugin_variants``
-  (["llvm_ad_spectral"]: the Phong models on a 4 x 4 sub-grid), ``samples``,
+  (["llvm_ad_spectral"]: brdfkit's own plugins on a 4 x 4 sub-grid), ``samples``,
   ``chi2_samples``, ``chi2_res``, ``significance``, ``seed``;
 * ``fit``: ``references`` (the report's microfacet materials, else the catalog's),
-  ``max_theta`` (60), ``fit_kd`` (false), ``model`` ("phong"), ``seed``;
-* ``select``: ``scene`` ("point"), ``reference`` (the report's first microfacet
-  material, else its first), ``tolerance`` (2.0, mean ΔE2000), ``spp`` (64),
-  ``reference_spp`` (512), ``res`` (64), ``repeats`` (5), ``seed``.
+  ``max_theta`` (60), ``fit_kd`` (false), ``model`` ("phong"), ``space`` ("brdf",
+  "image" or "both"), ``scene`` (a scene or a list: image errors, and image-space
+  fits there), ``image_references`` (which references get an image-space fit; all
+  when empty), ``spp`` (16), ``res`` (32), ``iterations`` (20), ``reference_spp``
+  (256), ``seed``;
+* ``select``: ``references`` (the report's first physically based diffuse material
+  and its first microfacet material, else its first), ``scenes`` (the report's
+  ``scenes``), ``tolerance`` (2.0, mean ΔE2000), ``target`` (1e-3, relMSE),
+  ``reference_spp`` (256), ``res`` (32), ``repeats`` (2), ``min_seconds`` (0.25),
+  ``presets`` (true), ``seed``.
+
+A study whose ``Config`` has a ``scenes`` field and whose table leaves it out runs
+the report's ``scenes`` (the job's params carry them, so a changed scene list
+recomputes that study).
 
 ``seed`` defaults to the spec's first seed.  Every table is checked at load (by
 building the study's configuration against the spec's materials): a bad value is a
@@ -261,22 +273,32 @@ def check_name(name):
     return name
 
 
+def _per_material(spec, key, default, shape):
+    """``(material name, value, shipped)`` of a per-material table ``spec[key]``: first
+    the shipped defaults' entries for the materials the spec has (``shipped``), then
+    the spec's own, which must be keyed by its material names (ParameterError naming
+    ``key.name`` otherwise; ``shape`` says what the table must be)."""
+    names = {m.name for m in spec["materials"]}
+    table = spec[key]
+    if not isinstance(table, dict):
+        raise ParameterError(key, table, shape)
+    out = [(name, value, True) for name, value in default.items() if name in names]
+    for name, value in table.items():
+        if name not in names:
+            raise ParameterError(f"{key}.{name}", value, "keyed by one of the spec's "
+                                 "material names: " + ", ".join(sorted(names)))
+        out.append((name, value, False))
+    return out
+
+
 def _expected_failures(spec, default):
     from ..validate import CHECKS
-    names = {m.name for m in spec["materials"]}
-    table = spec["expected_failures"]
-    if not isinstance(table, dict):
-        raise ParameterError("expected_failures", table,
-                             'a table {"material name" = ["check", ...]}')
     out = {}
-    for name, checks in default.items():          # the defaults: for materials present
-        if name in names:
+    for name, checks, shipped in _per_material(spec, "expected_failures", default,
+                                               'a table {"material name" = ["check", ...]}'):
+        if shipped:
             out[name] = [c for c in checks if c in CHECKS]
-    for name, checks in table.items():
-        if name not in names:
-            raise ParameterError(f"expected_failures.{name}", checks,
-                                 "keyed by one of the spec's material names: " +
-                                 ", ".join(sorted(names)))
+            continue
         if not isinstance(checks, list) or not all(isinstance(c, str) for c in checks):
             raise ParameterError(f"expected_failures.{name}", checks, "a list of check names")
         for c in checks:
@@ -300,19 +322,14 @@ def _references(spec, default, base_dir=None):
     reference with the same BSDF as a spec material (or as another reference) is that
     Material object, so that equal references share their renders."""
     mats = {m.name: m for m in spec["materials"]}
-    table = spec["references"]
-    if not isinstance(table, dict):
-        raise ParameterError("references", table,
-                             'a table {"material name" = "reference material"}')
     chosen = {}
-    for name, value in default.items():           # the defaults: for materials present
-        if name in mats and isinstance(value, str):
-            chosen[name] = (value, os.path.dirname(DEFAULT_SPEC))
-    for name, value in table.items():
-        if name not in mats:
-            raise ParameterError(f"references.{name}", value,
-                                 "keyed by one of the spec's material names: " +
-                                 ", ".join(sorted(mats)))
+    for name, value, shipped in _per_material(spec, "references", default,
+                                              'a table {"material name" = "reference '
+                                              'material"}'):
+        if shipped:
+            if isinstance(value, str):
+                chosen[name] = (value, os.path.dirname(DEFAULT_SPEC))
+            continue
         if not isinstance(value, str):
             raise ParameterError(f"references.{name}", value,
                                  "a material written as a string (one of the spec's "

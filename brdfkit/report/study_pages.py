@@ -9,18 +9,99 @@ page, so no study imports :mod:`brdfkit.report`.
 from .html import esc, figures_html, num
 
 
+def _conv_figures(files):
+    """The convergence charts at a readable width (the page's default figure width is
+    for thumbnails)."""
+    figs = "".join(f'<figure><img src="{esc(p)}" alt="{esc(k)}" style="max-width:100%;'
+                   f'width:{1150 if k == "error_time" else 900}px"></figure>'
+                   for k, p in (files or {}).items())
+    return f'<div class="figs" style="flex-direction:column">{figs}</div>' if figs else ""
+
+
+def _conv_group_line(data, g):
+    series = data["series"]
+    ref = g["reference"]
+    if not g.get("exact"):
+        return ""
+    parts = []
+    for i in g["series"]:
+        s = series[i]
+        b = s.get("bias_floor")
+        if s["material"] == ref or not b:
+            continue
+        t, t_max = s.get("crossover_seconds"), s.get("crossover_seconds_max")
+        bound = f" (at most {num(t_max, '.2g')} s)" if t_max is not None and \
+            (t is None or t_max > t) else ""
+        if t is None:
+            when = "no crossover resolved (floor within its noise, or the exact model " \
+                   "slower per error)" + bound
+        elif t == 0:
+            when = f"{esc(ref)} is the better buy at any time{bound}"
+        else:
+            when = f"{esc(ref)} is the better buy after t* = {num(t, '.3g')} s{bound}"
+        parts.append(f"<li><b>{esc(s['material'])}</b> / {esc(s['strategy'])}: floor relMSE "
+                     f"{num(b['relmse'])} ± {num(b['relmse_stderr'], '.1g')}, ΔE2000 "
+                     f"{num(b['delta_e_mean'], '.2f')}; {when}</li>")
+    return (f"<p>Against <b>{esc(ref)}</b> (exact, {esc(g.get('exact_strategy') or '?')}):"
+            f"</p><ul>{''.join(parts)}</ul>") if parts else ""
+
+
 def convergence(data, out):
-    rows = "".join(f"<tr><td>{esc(s['material'])}</td><td>{esc(s['strategy'])}</td>"
-                   f"<td class='num'>{num(s['slope'], '.2f')}</td><td class='num'>"
-                   f"{num(s['relmse'][-1] if s['relmse'] else None)}</td><td class='num'>"
-                   f"{num(s['efficiency'][-1] if s['efficiency'] else None)}</td></tr>"
-                   for s in data["series"])
-    rows += "".join(f"<tr><td>{esc(e['material'])}</td><td class='error' colspan='4'>error: "
-                    f"{esc(e['error'])}</td></tr>" for e in data.get("errors", []))
-    fig = figures_html(data.get("files"))
-    return (f"<h2 id='study-convergence'>Study: convergence in {esc(data['scene'])}</h2>{fig}"
+    target = data.get("target", 1e-3)
+    spps = ", ".join(map(str, data["series"][0]["spp"])) if data["series"] else "?"
+    rows = []
+    for s in data["series"]:
+        b = s.get("bias_floor") or {}
+        sps, spread = s.get("seconds_per_spp"), s.get("seconds_per_spp_spread")
+        us = (f"{num(sps * 1e6 if sps is not None else None)} ± "
+              f"{num(spread * 1e6 if spread is not None else None, '.2g')}")
+        tte = s.get("time_to_error")
+        tte_cell = num(tte) if tte is not None else \
+            f"<span class='FAIL' title='relMSE does not fall as 1/spp'>never (slope " \
+            f"{num(s.get('slope'), '.2f')})</span>"
+        if s.get("reference"):
+            tv = s.get("time_to_target_vs_reference")
+            tv_cell = num(tv) if tv is not None else "never (floor above target)" \
+                if b and b.get("relmse", 0) >= target else num(None)
+            t, t_max = s.get("crossover_seconds"), s.get("crossover_seconds_max")
+            cross = ("–" if t is None else num(t, ".3g")) + \
+                (f" (≤ {num(t_max, '.2g')})" if t_max is not None and
+                 (t is None or t_max > t) else "")
+            acc = (f"<td>{esc(s['reference'])}</td><td class='num'>{num(b.get('relmse'))} ± "
+                   f"{num(b.get('relmse_stderr'), '.1g')}</td><td class='num'>"
+                   f"{num(b.get('delta_e_mean'), '.2f')}</td><td class='num'>{tv_cell}</td>"
+                   f"<td class='num'>{cross}</td>")
+        else:
+            acc = "<td></td><td></td><td></td><td></td><td></td>"
+        rows.append(f"<tr><td>{esc(s['material'])}</td><td>{esc(s['strategy'])}</td>"
+                    f"<td class='num'>{num(s.get('slope'), '.2f')}</td>"
+                    f"<td class='num'>{num(s.get('noise_constant'))}</td>"
+                    f"<td class='num'>{us}</td><td class='num'>{tte_cell}</td>{acc}</tr>")
+    rows += [f"<tr><td>{esc(e['material'])}</td><td class='error' colspan='11'>error: "
+             f"{esc(e['error'])}</td></tr>" for e in data.get("errors", [])]
+    groups = "".join(_conv_group_line(data, g) for g in data.get("groups", []))
+    note = (f"<p><b>Cost</b> is the time to a noise target: seconds to relMSE {target:g} = "
+            f"c / {target:g} × seconds per spp, where c is the noise constant of relMSE = "
+            f"c/spp (geometric mean of relMSE × spp at {esc(spps)} spp, against the "
+            f"material's own converged image of at least {data.get('reference_spp')} "
+            f"spp, its measured noise taken out) and seconds per spp the median of "
+            f"{data.get('repeats', '?')} renders of at least {data.get('min_seconds', 0.25)} s "
+            f"each at {data.get('res')}² (± half their range). <b>Accuracy</b> is the bias "
+            f"floor against an exact reference: the converged images' relMSE (± standard "
+            f"error over pixels) and mean ΔE2000 with both images' measured noise taken out. "
+            f"A candidate's total error after t seconds is floor + k/t, the exact model's "
+            f"k<sub>exact</sub>/t; after t* = (k<sub>exact</sub> − k)/floor the exact model "
+            f"is the better buy (in parentheses: the latest t* within two standard errors "
+            f"of k, k<sub>exact</sub> and the floor). Pareto fronts are per reference. "
+            f"BSDF-only sampling cannot hit a point light (studio, point): it never "
+            f"converges there.</p>")
+    return (f"<h2 id='study-convergence'>Study: convergence in {esc(data['scene'])}</h2>{note}"
+            f"{groups}{_conv_figures(data.get('files'))}"
             f"<table><tr><th>material</th><th>strategy</th><th>log-log slope</th>"
-            f"<th>relMSE at max spp</th><th>efficiency</th></tr>{rows}</table>")
+            f"<th>noise constant c</th><th>µs per spp</th><th>s to relMSE {target:g}</th>"
+            f"<th>exact reference</th><th>floor relMSE</th><th>floor ΔE2000</th>"
+            f"<th>s to relMSE {target:g} against it</th><th>t* (s)</th></tr>"
+            f"{''.join(rows)}</table>")
 
 
 def stability(data, out):
@@ -55,6 +136,8 @@ def _fitted(f):
 
 def fit(data, out):
     rows, models_, predictions = [], [], []
+    scened = any(f.get("scene") for f in data["fits"])
+    extra = 2 if scened else 0
     for f in data["fits"]:
         model = f.get("model", "phong")
         models_.append(model)
@@ -62,37 +145,193 @@ def fit(data, out):
             predictions.append(f"{model}: {f['prediction']}")
         head = (f"<tr><td>{esc(f['reference'])}</td><td class='num'>{num(f['alpha'])}</td>"
                 f"<td>{esc(model)}</td>")
+        if scened:
+            head += (f"<td>{esc(f.get('space', 'brdf'))}</td>"
+                     f"<td>{esc(f.get('scene') or '–')}</td>")
         if not f.get("converged", True):
-            rows.append(f"{head}<td class='FAIL' colspan='3'>not converged: "
-                        f"{esc(f.get('not_converged_reason'))}</td></tr>")
+            rows.append(f"{head}<td class='FAIL' colspan='{3 + (1 if scened else 0)}'>not "
+                        f"converged: {esc(f.get('not_converged_reason'))}</td></tr>")
             continue
-        rows.append(f"{head}<td>{_fitted(f)}</td><td class='num'>{num(f['error'])}</td>"
+        image = (f"<td class='num'>{num(f.get('image_error'), '.2f')}</td>" if scened else "")
+        rows.append(f"{head}<td>{_fitted(f)}</td>{image}<td class='num'>{num(f['error'])}</td>"
                     f"<td class='pass'>converged</td></tr>")
     for e in data.get("errors", []):
+        where = f" ({esc(e.get('space'))}{', ' + esc(e['scene']) if e.get('scene') else ''})" \
+            if e.get("space") else ""
         rows.append(f"<tr><td>{esc(e['material'])}</td><td></td><td></td><td class='error' "
-                    f"colspan='3'>error: {esc(e['error'])}</td></tr>")
+                    f"colspan='{3 + extra + (1 if scened else 0)}'>error{where}: "
+                    f"{esc(e['error'])}</td></tr>")
     names = ", ".join(dict.fromkeys(models_)) or "empirical models"
     note = (f"<p>In parentheses: the prediction from the reference's roughness "
             f"({esc('; '.join(dict.fromkeys(predictions)))}).</p>") if predictions else ""
+    if scened:
+        s = data.get("image_fit") or {}
+        note += ("<p>Space <b>brdf</b>: the cos-weighted L2 fit of f cos θo up to θi = "
+                 f"{num(data.get('max_theta'), 'g')}°. Space <b>image</b>: the same free "
+                 "parameters and bounds fitted to the reference's converged image in the "
+                 "scene by differentiable rendering (Mitsuba's prb integrator, one seed for "
+                 "every iteration, L-BFGS-B), on a CIELAB-like tone curve (cube root of the "
+                 "exposure-normalised image, linearised about the reference), started from the "
+                 f"BRDF-space fit; {num(s.get('res'), 'g')}² pixels, {num(s.get('spp'), 'g')} "
+                 f"spp per iteration, at most {num(s.get('iterations'), 'g')} iterations. "
+                 "Image error: mean ΔE2000 of the fit's converged render against the "
+                 f"reference's ({num(s.get('reference_spp'), 'g')} spp each). Relative loss: "
+                 "each space's own.</p>")
+    dis = data.get("disagreements") or []
+    if dis:
+        items = "".join(
+            f"<li>{esc(d['reference'])} in {esc(d['scene'])}: "
+            + ", ".join(f"{esc(k)} {num(v, '.3g')} → {num(d['image_params'].get(k), '.3g')}"
+                        for k, v in d["brdf_params"].items()
+                        if v != d["image_params"].get(k))
+            + f"; image error {num(d['brdf_image_error'], '.2f')} → "
+              f"{num(d['image_image_error'], '.2f')} ΔE2000 (noise floor "
+              f"{num(d['image_error_floor'], '.2f')})</li>" for d in dis)
+        worst = max(dis, key=lambda d: d["image_error_gain"])
+        note += (f"<p>Where the fits disagree (BRDF space → image space):</p><ul>{items}</ul>"
+                 f"<p>The largest gap: {esc(worst['reference'])} in {esc(worst['scene'])}, "
+                 f"{num(worst['image_error_gain'], '.2f')} ΔE2000.</p>")
+    cols = ("<th>space</th><th>scene</th>" if scened else "")
+    image_col = "<th>image error (ΔE2000)</th>" if scened else ""
+    files = data.get("files") or {}
+    # the study's side-by-side renders: keys "image-fit {i} {kind}" (fit.IMAGE_RENDER)
+    figs = {k: v for k, v in files.items() if not str(k).startswith("image-fit ")}
     return (f"<h2 id='study-fit'>Study: {esc(names)} fitted to physically based references"
-            f"</h2>{figures_html(data.get('files'))}{note}<table><tr><th>reference</th>"
-            f"<th>α</th><th>model</th><th>fitted (predicted)</th><th>relative loss</th>"
-            f"<th>fit</th></tr>{''.join(rows)}</table>")
+            f"</h2>{figures_html(figs)}{note}{_fit_renders(data, files)}<table><tr>"
+            f"<th>reference</th><th>α</th><th>model</th>{cols}<th>fitted (predicted)</th>"
+            f"{image_col}<th>relative loss</th><th>fit</th></tr>{''.join(rows)}</table>")
+
+
+def _fit_renders(data, files):
+    """Reference | BRDF-space fit | image-space fit, a row per image fit, in its scene."""
+    image_fits = [f for f in data["fits"] if f.get("space") == "image"]
+    if not image_fits:
+        return ""
+    rows = []
+    for i, g in enumerate(image_fits):
+        brdf = next((f for f in data["fits"] if f.get("space", "brdf") == "brdf" and
+                     f["reference"] == g["reference"] and f.get("scene") == g["scene"]), {})
+        cells = []
+        for kind, caption in (("reference", "reference"),
+                              ("brdf", f"ΔE {num(brdf.get('image_error'), '.2f')}"),
+                              ("image", f"ΔE {num(g.get('image_error'), '.2f')}")):
+            rel = files.get(f"image-fit {i} {kind}")
+            cells.append(f"<td><img src='{esc(rel)}' alt='{esc(kind)}'><br>{caption}</td>"
+                         if rel else "<td>not converged</td>")
+        rows.append(f"<tr><td>{esc(g['reference'])}<br>in {esc(g['scene'])}</td>"
+                    f"{''.join(cells)}</tr>")
+    return ("<table class='renders'><tr><th></th><th>reference</th><th>BRDF-space fit</th>"
+            f"<th>image-space fit</th></tr>{''.join(rows)}</table>")
+
+
+def _duration(seconds, spread=None):
+    """Seconds as ms below 1 s, with ``± spread`` where given; a missing value as
+    "not timed"."""
+    if seconds is None:
+        return "<span title='beyond the tolerance: not timed'>not timed</span>"
+    unit, k = ("ms", 1e3) if seconds < 1 else ("s", 1.0)
+    out = f"{num(seconds * k, '.3g')} {unit}"
+    return out + (f" ± {num(spread * k, '.2g')}" if spread is not None else "")
+
+
+def _plusminus(value, spread, scale=1.0):
+    """``value ± spread`` (times ``scale``); "–" for a value not measured."""
+    if value is None:
+        return "–"
+    return num(value * scale, ".3g") + (f" ± {num(spread * scale, '.2g')}"
+                                         if spread is not None else "")
+
+
+def _select_cells(data):
+    """The matrix cells of a select result (one from a result written before the matrix:
+    its top-level reference, scene, recommended and candidates)."""
+    if "matrix" in data:
+        return data["matrix"]
+    return [{"reference": data.get("reference"), "scene": data.get("scene"),
+             "recommended": data.get("recommended"), "candidates": data.get("candidates", [])}]
+
+
+def _select_candidates(cell, data):
+    rec = cell.get("recommended")
+    rows = []
+    for r in cell.get("candidates", []):
+        mark = " <b>← recommended</b>" if rec and r["model"] == rec["model"] else ""
+        exact = " (the reference's BRDF)" if r.get("exact") else ""
+        same = (f"<br><small>same BSDF as: {esc(', '.join(r['same_as']))}</small>"
+                if r.get("same_as") else "")
+        ok = r["error"] is not None and r["error"] <= data["tolerance"]
+        per = _plusminus(r.get("seconds_per_spp"), r.get("seconds_per_spp_spread"), 1e6)
+        c = _plusminus(r.get("noise_constant"), r.get("noise_constant_se"))
+        rows.append(
+            f"<tr><td>{esc(r['model'])}{exact}{mark}{same}</td>"
+            f"<td class='num {'pass' if ok else ''}'>{num(r['error'], '.2f')}</td>"
+            f"<td class='num'>{_duration(r.get('seconds'), r.get('seconds_spread'))}</td>"
+            f"<td class='num'>{per}</td><td class='num'>{c}</td>"
+            f"<td><small>{esc(r.get('code_path', ''))}</small></td></tr>")
+    notes = []
+    if cell.get("noise_floor") is not None:
+        floor = num(cell["noise_floor"], ".2f")
+        notes.append(f"noise floor of the converged renders: ΔE {floor}")
+    if cell.get("same_as_reference"):
+        notes.append("dropped, the reference itself: " + esc(", ".join(cell["same_as_reference"])))
+    for n in cell.get("not_loadable", []):
+        reason = str(n["reason"])
+        short = reason if len(reason) <= 110 else "…" + reason[-110:]
+        notes.append(f"dropped, not loadable: {esc(n['model'])} (<span title='{esc(reason)}'>"
+                     f"{esc(short)}</span>)")
+    if not rec:
+        notes.append("No candidate is within the tolerance.")
+    return (f"<table><tr><th>candidate</th><th>mean ΔE2000</th><th>seconds to relMSE "
+            f"{num(data.get('target'), 'g')}</th><th>µs per spp</th><th>noise constant c "
+            f"(relMSE × spp)</th><th>code path (timed once per scene)</th></tr>{''.join(rows)}"
+            f"</table>" + (f"<p><small>{'; '.join(notes)}.</small></p>" if notes else ""))
 
 
 def select(data, out):
-    rec = data["recommended"]
-    pick = f"<p>Recommended: <b>{esc(rec['model'])}</b> (ΔE {rec['error']:.2f}, " \
-           f"{rec['seconds'] * 1e3:.1f} ms)</p>" if rec else "<p>No candidate is within the " \
-           "tolerance.</p>"
-    rows = "".join(f"<tr><td>{esc(r['model'])}</td><td class='num'>{r['error']:.2f}</td>"
-                   f"<td class='num'>{r['seconds'] * 1e3:.1f}</td></tr>"
-                   for r in data["candidates"])
-    fig = figures_html(data.get("files"))
-    return (f"<h2 id='study-select'>Study: model selection for {esc(data['reference'])} in "
-            f"{esc(data['scene'])} (tolerance ΔE {data['tolerance']})</h2>{pick}{fig}"
-            f"<table><tr><th>candidate</th><th>mean ΔE2000</th><th>ms at {data['spp']} spp"
-            f"</th></tr>{rows}</table>")
+    cells = _select_cells(data)
+    refs = list(dict.fromkeys(c["reference"] for c in cells))
+    scenes = list(dict.fromkeys(c["scene"] for c in cells))
+    by = {(c["reference"], c["scene"]): c for c in cells}
+
+    def cell_html(ref, scene):
+        c = by.get((ref, scene))
+        if c is None:
+            return "<td class='error'>failed</td>"
+        rec = c.get("recommended")
+        if not rec:
+            near = min((r for r in c.get("candidates", []) if r.get("error") is not None),
+                       key=lambda r: r["error"], default=None)
+            closest = (f"<br><small>closest: {esc(near['model'])}, ΔE "
+                       f"{num(near['error'], '.2f')}</small>") if near else ""
+            return f"<td class='notrun'>none within tolerance{closest}</td>"
+        exact = " (exact)" if rec.get("exact") else ""
+        return (f"<td><b>{esc(rec['model'])}</b>{exact}<br><small>ΔE {num(rec['error'], '.2f')}"
+                f" · {_duration(rec.get('seconds'))}</small></td>")
+    head = "".join(f"<th>{esc(s)}</th>" for s in scenes)
+    matrix = "".join(f"<tr><th>{esc(r)}</th>{''.join(cell_html(r, s) for s in scenes)}</tr>"
+                     for r in refs)
+    details = "".join(
+        f"<details><summary>{esc(c['reference'])} in {esc(c['scene'])}: "
+        f"{esc(c['recommended']['model']) if c.get('recommended') else 'none within tolerance'}"
+        f" ({len(c.get('candidates', []))} candidates)</summary>{_select_candidates(c, data)}"
+        f"</details>" for c in cells)
+    figs = "".join(f"<figure><img src='{esc(p)}' alt='{esc(k)}' style='max-width:100%'>"
+                   f"</figure>" for k, p in (data.get("files") or {}).items())
+    errors = "".join(f"<li class='error'>{esc(e['material'])}"
+                     f"{' in ' + esc(e['scene']) if e.get('scene') else ''}: "
+                     f"{esc(e['error'])}</li>" for e in data.get("errors", []))
+    target = data.get("target")
+    how = (f"<p>Each cell: the cheapest candidate whose converged render is within mean ΔE2000 "
+           f"{num(data['tolerance'], 'g')} of the reference's, by cost = seconds to reach relMSE "
+           f"{num(target, 'g')} against its own converged image (seconds per spp from renders "
+           f"of at least {num(data.get('min_seconds'), 'g')} s, times the spp its measured "
+           f"noise needs), at {data.get('res')}² pixels; a cost difference within the "
+           f"measurement's spread is a tie, which goes to the simpler model (the candidates' "
+           f"order). Fits are BRDF-space fits, one per reference.</p>") if target else ""
+    return (f"<h2 id='study-select'>Study: model selection for {esc(', '.join(refs))} in "
+            f"{esc(', '.join(scenes))} (tolerance ΔE {data['tolerance']})</h2>{how}"
+            f"<table><tr><th>reference \\ scene</th>{head}</tr>{matrix}</table>{figs}"
+            f"{details}" + (f"<ul>{errors}</ul>" if errors else ""))
 
 
 #: ``{study name: fn(data, out) -> HTML section}``

@@ -1,11 +1,15 @@
 """Studies: the questions users bring to brdfkit.
 
-* :mod:`.convergence`: speed against accuracy, per material and sampling strategy;
+* :mod:`.convergence`: speed against accuracy: time to a noise target per material
+  and sampling strategy, bias floors against an exact reference, crossovers;
 * :mod:`.stability`: where methods fail (non-finite, energy gain, sampling
   rejected, variance blow-up) over exponent, roughness, incident angle, variant;
 * :mod:`.fit`: an empirical model (normalised Phong by default) fitted to a physical
-  reference by Dr.Jit AD;
-* :mod:`.select`: the least model a scene needs within a colour tolerance.
+  reference by Dr.Jit AD, in BRDF space or in image space (differentiable rendering);
+* :mod:`.select`: the least model each scene needs within a colour tolerance, per
+  reference and scene, by time to a noise target;
+* :mod:`.cost`: what a rendering costs (seconds per sample, time to error, bias,
+  crossover), shared by convergence and select.
 
 Every study module has the same small interface:
 

@@ -5,7 +5,12 @@ spp render takes 6-9 ms), so :func:`seconds_per_spp` times renders that take at
 least ``MIN_SECONDS`` (0.25 s) each: a warm-up render (which compiles the kernels
 and gives a first estimate) picks the spp, then ``repeats`` renders are timed
 (Mitsuba's render time, kernel compilation excluded) and the median seconds per
-spp is reported with its spread (half the range).
+spp is reported with its spread (half the range).  :func:`seconds_per_spp_many`
+times several renders in rounds (the k-th repeat of each, then the next), so that
+a change of load on a shared machine does not fall on one of them alone.  The spp
+of a timed render is rounded (:func:`round_spp`) so that brdfkit's passes stay large: a prime spp
+would otherwise be rendered one sample per pass, and time the launches instead
+of the samples.
 
 **Noise.**  An unbiased estimator's relMSE against its own converged image falls as
 c / spp.  :func:`noise_constant` is c from measured (spp, relMSE) points, the
@@ -28,39 +33,117 @@ its own k; the approximation is the better buy until the **crossover** t* = (k_e
 4.0
 >>> crossover(bias=0.01, k_approx=0.002, k_exact=0.005)   # seconds
 0.3
+>>> round_spp(683, 64), round_spp(300, 64)     # 512 spp per pass at 64 x 64
+(768, 300)
 """
 
 import math
 import statistics
 
-from ..render import MAX_SPP, render
+from ..render import MAX_SPP, PASS_SAMPLES, render
 
 MIN_SECONDS = 0.25
 #: The default relMSE noise target of time-to-error figures.
 DEFAULT_TARGET = 1e-3
 
 
+def round_spp(spp, res):
+    """``spp`` rounded up so that a render at ``res`` x ``res`` runs in large passes:
+    unchanged up to one pass (:data:`~brdfkit.render.PASS_SAMPLES` samples), else a
+    multiple of half a pass (at most MAX_SPP)."""
+    limit = max(1, PASS_SAMPLES // (res * res))
+    spp = max(1, int(spp))
+    if spp <= limit:
+        return spp
+    step = max(1, limit // 2)
+    return int(min(MAX_SPP, -(-spp // step) * step))
+
+
+def timed_renders(scene, material, spp, repeats, res=64, integrator=None, seed=0):
+    """``repeats`` renders of ``spp`` each, seeds ``seed``, ``seed + 1``, ...: a list of
+    :class:`~brdfkit.render.RenderResult` (their ``seconds`` exclude compilation)."""
+    return [render(scene, material, spp=spp, res=res, seed=seed + k, progress=False,
+                   integrator=integrator) for k in range(repeats)]
+
+
+def timing(results):
+    """``{"seconds_per_spp", "spread", "spp", "seconds", "repeats"}`` of timed renders
+    of equal spp: the median seconds per spp and half the range."""
+    spp = results[0].spp
+    sps = [r.seconds / spp for r in results]
+    return {"seconds_per_spp": statistics.median(sps), "spread": (max(sps) - min(sps)) / 2,
+            "spp": spp, "seconds": [r.seconds for r in results], "repeats": len(results)}
+
+
 def seconds_per_spp(scene, material, res=64, integrator=None, min_seconds=MIN_SECONDS,
-                    repeats=3, seed=0, start_spp=8):
+                    repeats=3, seed=0, start_spp=8, estimate=None):
     """Median render seconds per spp of ``material`` in ``scene`` at ``res``, from
     ``repeats`` renders of at least ``min_seconds`` each (see the module docstring).
+    ``estimate`` (seconds per spp, e.g. another strategy's) replaces the warm-up
+    render's estimate; a first try that falls short of ``min_seconds`` is repeated
+    at more spp.
 
     Returns ``{"seconds_per_spp", "spread", "spp", "seconds": [...], "repeats"}``;
     ``spread`` is half the range of the repeats' seconds per spp."""
-    kw = {"res": res, "progress": False, "integrator": integrator}
-    first = render(scene, material, spp=start_spp, seed=seed, **kw).seconds
-    per = max(first, 1e-6) / start_spp
-    spp = start_spp
+    out = seconds_per_spp_many([{"scene": scene, "material": material, "res": res,
+                                 "integrator": integrator, "seed": seed,
+                                 "estimate": estimate}], min_seconds, repeats, start_spp)[0]
+    if isinstance(out, BaseException):
+        raise out
+    return out
+
+
+def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
+    """:func:`seconds_per_spp` of several renders (``jobs``: dicts of ``scene``,
+    ``material``, ``res``, ``integrator``, ``seed`` and optionally ``estimate``),
+    interleaved: round k renders the k-th repeat of every job, so that a change of the
+    machine's load during the measurement falls on every job alike instead of on
+    one.  Returns one timing dict per job, or the exception its renders raised."""
+    out = [None] * len(jobs)
+    per = {}
+    for i, j in enumerate(jobs):
+        est = j.get("estimate")
+        if est is None or not est > 0:
+            try:
+                first = render(j["scene"], j["material"], spp=start_spp, res=j["res"],
+                               seed=j["seed"], progress=False, integrator=j["integrator"])
+            except Exception as exc:
+                out[i] = exc
+                continue
+            est = max(first.seconds, 1e-6) / start_spp
+        per[i] = est
+    todo = list(per)
     for _ in range(4):                  # until a render takes min_seconds (or MAX_SPP)
-        spp = int(min(MAX_SPP, max(start_spp, math.ceil(1.2 * min_seconds / per))))
-        times = [render(scene, material, spp=spp, seed=seed + 1 + k, **kw).seconds
-                 for k in range(repeats)]
-        per = statistics.median(times) / spp
-        if statistics.median(times) >= min_seconds or spp >= MAX_SPP:
+        spp = {i: round_spp(max(start_spp, math.ceil(1.3 * min_seconds / per[i])),
+                            jobs[i]["res"]) for i in todo}
+        runs = {i: [] for i in todo}
+        for k in range(repeats):
+            for i in todo:
+                if out[i] is not None:
+                    continue
+                j = jobs[i]
+                try:
+                    runs[i].append(render(j["scene"], j["material"], spp=spp[i],
+                                          res=j["res"], seed=j["seed"] + 1 + k,
+                                          progress=False, integrator=j["integrator"]))
+                except Exception as exc:
+                    out[i] = exc
+        again = []
+        for i in todo:
+            if out[i] is not None:
+                continue
+            median = statistics.median(r.seconds for r in runs[i])
+            if median >= min_seconds or spp[i] >= MAX_SPP:
+                out[i] = timing(runs[i])
+            else:
+                per[i] = max(median, 1e-6) / spp[i]
+                again.append(i)
+        todo = again
+        if not todo:
             break
-    sps = [t / spp for t in times]
-    return {"seconds_per_spp": statistics.median(sps), "spread": (max(sps) - min(sps)) / 2,
-            "spp": spp, "seconds": times, "repeats": repeats}
+    for i in todo:
+        out[i] = timing(runs[i])
+    return out
 
 
 def noise_constant(spp, relmse):
@@ -69,6 +152,14 @@ def noise_constant(spp, relmse):
     logs = [math.log(e * s) for s, e in zip(spp, relmse)
             if e is not None and s and math.isfinite(e) and e > 0 and s > 0]
     return math.exp(sum(logs) / len(logs)) if logs else float("nan")
+
+
+def noise_constant_error(spp, relmse):
+    """The relative standard error of :func:`noise_constant`: the standard deviation
+    of log(relMSE x spp) over the points / sqrt(points) (NaN with fewer than two)."""
+    logs = [math.log(e * s) for s, e in zip(spp, relmse)
+            if e is not None and s and math.isfinite(e) and e > 0 and s > 0]
+    return statistics.stdev(logs) / math.sqrt(len(logs)) if len(logs) > 1 else float("nan")
 
 
 def time_to_error(c, target, seconds_per_sample):

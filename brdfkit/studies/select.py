@@ -1,28 +1,89 @@
-"""Model no more than a scene needs: the cheapest candidate whose image is within a
-colour tolerance of the reference's.
+"""Model no more than a scene needs: per reference and scene, the cheapest candidate
+whose image is within a colour tolerance of the reference's.
 
-Candidates (:func:`candidates`, from the model registry): ``lambert`` with the
-reference's albedo at normal incidence (quadrature of :mod:`brdfkit.validate.energy`),
-every other empirical model fitted to the reference (:mod:`brdfkit.studies.fit`:
-Phong normalised, also written in its ``brdf`` and ``lighting`` forms with ks
-rescaled so that the specular term equals the normalised one at normal incidence,
-ks (n+2)/(2 pi) and ks (n+2)/2; Blinn-Phong), and the catalog's microfacet presets.
-Each is rendered in the scene at ``spp``; its error is the mean ΔE2000 of a
-converged render (``reference_spp``) against the reference's converged render,
-and its cost the median of ``repeats`` render times at ``spp`` (kernel
-compilation excluded).  The recommendation is the cheapest candidate with error
-<= tolerance; none qualifies -> ``recommended`` is null.  Timings on a shared
-machine are noisy: candidates whose median is within the larger of the two
-timing spreads (half the max - min of the repeats) of the cheapest are tied, and
-a tie goes to the simpler model, in the candidate order above (Lambert, then
-the fitted empirical models, then the physically based presets): a difference the measurement
-cannot resolve is no reason for a more complex model.
+**Candidates** (:func:`candidates`, from the model registry), simplest first:
+``lambert`` with the reference's albedo at normal incidence (quadrature of
+:mod:`brdfkit.validate.energy`), every other empirical model fitted to the reference
+(:mod:`brdfkit.studies.fit`: Phong normalised, also written in its ``brdf`` and
+``lighting`` forms with ks rescaled so that the specular term equals the normalised
+one at normal incidence; Blinn-Phong), and the catalog's microfacet presets.  The
+fits are BRDF-space fits (:func:`brdfkit.studies.fit.fit_one`, theta_i <= 60
+degrees), made once per reference and used in every scene: an image-space fit
+(``brdfkit study fit --space image``) per reference x scene would cost a
+differentiable render loop per cell, far beyond this study's budget; the fit study
+shows, per scene, where the image-space fit and the BRDF-space fit disagree.
+
+**Deduplication** (:func:`dedup`).  Equal BSDFs are one candidate: each candidate's
+``eval`` (f cos theta_o, every channel) and ``pdf`` are computed on one fixed set of
+direction pairs (:func:`direction_pairs`: six incident angles from 0 to 85 degrees
+and two off the plane, each with 96 outgoing directions uniform on the hemisphere,
+the mirror direction and 24 around it at 1, 3 and 10 degrees, and 16 samples of every
+candidate's own sampler); two candidates are equal when both agree everywhere within
+``DEDUP_RTOL`` (relative, float32 arithmetic) of the larger value.  The first
+(simplest) is kept and lists the ones it absorbed in ``same_as``.  A candidate that is
+the reference itself (the reference's plugin and an equal BSDF: a preset named as the
+reference) is dropped (``same_as_reference``): the question is what may replace the
+reference.  The same BRDF in another model stays, marked ``exact`` (Lambert for
+Mitsuba's ``diffuse``: another code, maybe cheaper).  A candidate the plugin refuses
+(a tinted fit's ``brdf`` form, whose rescaled ks exceeds 1 in a channel) is dropped
+and listed in ``not_loadable``.  The fitted ``phong-brdf``
+(ks rescaled) is the normalised Phong again (same f, and the same lobe-selection
+probability, hence the same pdf); the ``lighting`` form, with its 1/cos(theta_l), is
+another BRDF off normal incidence and stays.
+
+**Error.**  Each candidate, and the reference, is rendered converged
+(``reference_spp`` in two independent halves); its error is the mean ΔE2000 of its
+converged image against the reference's.  ``noise_floor`` is the mean ΔE2000 that
+the converged images' own noise alone gives: that of the reference's two halves
+against each other, divided by sqrt 2 (each half has twice the variance; for small
+noise ΔE2000 grows with the noise amplitude).
+
+**Cost = time to a noise target** (:mod:`brdfkit.studies.cost`): seconds per spp
+times the spp needed to reach relMSE ``target`` against the candidate's own
+converged image.  The noise constant c (relMSE = c / spp) comes from the two
+halves A and B of the converged render, each at s = reference_spp / 2 spp:
+E[(A - B)^2] = 2 sigma^2 / s, so relMSE at s spp is mean((A - B)^2 / (M^2 + eps)) / 2
+(M = (A + B) / 2, eps = :data:`brdfkit.metrics.RELMSE_EPS`), and c =
+:func:`~brdfkit.studies.cost.noise_constant` of that point (slope -1: unbiased
+estimators, as the convergence study tests), with its standard error over pixels.
+Seconds per spp come from ``repeats`` renders of at least ``min_seconds`` (0.25 s)
+each (Mitsuba's render time, kernel compilation excluded; the median, spread half the
+range; interleaved across the code paths of a scene, so that a shared machine's
+changing load falls on all of them), measured once per **code path and scene**: the
+code path is the plugin and its string and boolean parameters (Phong's ``form`` and
+``sampling``, a microfacet ``distribution``), not its numbers and colours, which are
+data to the same compiled kernels (brdfkit's plugins and Mitsuba's store them opaque:
+renders of ``roughconductor``, ``phong`` and ``lambert`` with fresh random parameter
+values compile no new kernel, measured), so one candidate's timing serves every
+candidate of that code path in that scene, for every reference.  Only what the choice
+needs is timed: the code paths of candidates within the tolerance; a candidate beyond
+it has ``seconds`` only when its code path was timed in that scene anyway (else null:
+its cost cannot change the choice).  The spp needed are c / target, at least 1 (a noiseless image, c = 0).  The
+cost's spread is seconds x (relative spread of the seconds per spp + relative standard
+error of c).
+
+**Choice.**  The recommendation is the cheapest candidate with error <= tolerance;
+none qualifies -> ``recommended`` is null.  Candidates whose cost is within the
+larger of the two cost spreads of the cheapest are tied, and a tie goes to the
+simpler model, in the candidate order above: a difference the measurement cannot
+resolve is no reason for a more complex model.
+
+Data: ``{"references", "scenes", "tolerance", "target", ..., "matrix": [{"reference",
+"scene", "recommended": {"model", "params", "error", "seconds", ...} or null,
+"candidates": [...], "noise_floor", "same_as_reference", "not_loadable"}],
+"timings": [{"scene", "code_path", "timed_with", "seconds_per_spp", "spread", "spp",
+"seconds"}],
+"errors": [...]}``; with one reference and one scene the top level also has that
+cell's ``"scene"``, ``"reference"``, ``"recommended"`` and ``"candidates"``.
 """
 
 import dataclasses
+import json
+import math
 import os
 import statistics
-from typing import Optional
+import traceback
+from typing import Tuple
 
 import numpy as np
 
@@ -31,9 +92,14 @@ from ..errors import ParameterError
 from ..materials import Material, resolve
 from ..models.base import rgb
 from ..render import MAX_SPP, RES_RANGE, render
-from ..validate import energy
+from ..validate import energy, query
+from . import cost
 from . import fit as _fit
 from .base import StudyConfig, check_int, check_scene
+
+#: Relative tolerance of two BSDFs' eval and pdf values (of the larger) to be the same.
+DEDUP_RTOL = 1e-4
+
 
 def _albedo(bsdf):
     """The reference's albedo at normal incidence by quadrature of ``eval``: a float
@@ -42,20 +108,20 @@ def _albedo(bsdf):
     return float(value.mean()) if np.ptp(value) <= 1e-6 else rgb(*value)
 
 
-def candidates(reference, seed=0):
+def candidates(reference, seed=0, presets=True):
     """The candidate materials for ``reference`` (a Material), simplest first, all
-    from the model registry (:mod:`brdfkit.models`):
+    from the model registry (:mod:`brdfkit.models`), before deduplication:
 
     1. each empirical diffuse model that has a fit and an albedo inverse, with the
        reference's albedo at normal incidence (``lambert``);
-    2. each other empirical model with a fit, fitted to the reference (kd too), and
-       the same fitted lobe in the model's other forms (Phong's ``brdf`` and
-       ``lighting``, ks rescaled to the same specular term at normal incidence);
+    2. each other empirical model with a fit, fitted to the reference in BRDF space
+       (kd too), and the same fitted lobe in the model's other forms (Phong's ``brdf``
+       and ``lighting``, ks rescaled to the same specular term at normal incidence);
     3. the presets of the physically based microfacet models without a diffuse base
-       (:func:`brdfkit.models.is_microfacet`), except the reference.  (Physically
-       based diffuse presets are not candidates: for a diffuse reference they are never
-       simpler than Lambert, and their renders cost the same, so only timing noise
-       could pick one.)
+       (:func:`brdfkit.models.is_microfacet`), unless ``presets`` is false.
+       (Physically based diffuse presets are not candidates: for a diffuse reference
+       they are never simpler than Lambert, and their renders cost about the same, so
+       only timing noise could pick one.)
     """
     bsdf = reference.load()
     out = []
@@ -71,102 +137,489 @@ def candidates(reference, seed=0):
         out.append(Material(f"{label} (fitted)", spec))
         for form, other in (m.equivalents(models.params_of(spec)) if m.equivalents else ()):
             out.append(Material(f"{m.name}-{form} (fitted)", m.spec(**other)))
-    for m, preset in models.presets():
+    for m, preset in (models.presets() if presets else ()):
         spec = m.spec(**preset.params)
-        if models.is_microfacet(spec) and spec != reference.spec:
+        if models.is_microfacet(spec):
             out.append(resolve(preset.name))
     return out
 
 
+# -- deduplication: equal BSDFs by their values on fixed direction pairs -------------
+
+def _ring(wi, degrees, count=8):
+    """``count`` directions at ``degrees`` around the mirror direction of each ``wi``."""
+    out = []
+    for w in wi:
+        r = np.array([-w[0], -w[1], w[2]])
+        a = np.cross(r, [0.0, 1.0, 0.0] if abs(r[1]) < 0.9 else [1.0, 0.0, 0.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(r, a)
+        t = np.radians(degrees)
+        for phi in np.linspace(0, 2 * np.pi, count, endpoint=False):
+            out.append(np.cos(t) * r + np.sin(t) * (np.cos(phi) * a + np.sin(phi) * b))
+    return np.array(out)
+
+
+def direction_pairs(bsdfs, n_uniform=96, n_sampled=16):
+    """The fixed (wi, wo) pairs (two (N, 3) arrays) on which :func:`dedup` compares
+    BSDFs: per incident direction (0, 20, 40, 60, 75, 85 degrees in the xz-plane and
+    two off it), ``n_uniform`` outgoing directions uniform on the hemisphere (one fixed
+    random set), the mirror direction, 8 directions at each of 1, 3 and 10 degrees
+    around it, and ``n_sampled`` samples of each BSDF's own sampler."""
+    gen = np.random.default_rng(0xD3D0)
+    wis = list(query.incident([0.0, 20.0, 40.0, 60.0, 75.0, 85.0]))
+    wis += list(query.spherical(np.radians([35.0, 70.0]), np.radians([50.0, 200.0])))
+    wi_all, wo_all = [], []
+    for wi in wis:
+        z = gen.random(n_uniform)
+        uni = query.spherical(np.arccos(z), 2 * np.pi * gen.random(n_uniform))
+        mirror = np.array([[-wi[0], -wi[1], wi[2]]])
+        ring = np.concatenate([_ring([wi], d) for d in (1.0, 3.0, 10.0)])
+        u1, u2 = gen.random(n_sampled), gen.random((n_sampled, 2))
+        sampled = [query.sample(b, np.repeat([wi], n_sampled, axis=0), u1, u2)["wo"]
+                   for b in bsdfs]
+        wo = np.concatenate([uni, mirror, ring, *sampled])
+        wo = wo[np.isfinite(wo).all(axis=1) & (wo[:, 2] > 1e-4)]
+        wo /= np.linalg.norm(wo, axis=1, keepdims=True)
+        wi_all.append(np.repeat([wi], len(wo), axis=0))
+        wo_all.append(wo)
+    return np.concatenate(wi_all), np.concatenate(wo_all)
+
+
+def _signature(bsdf, wi, wo):
+    value, pdf = query.eval_pdf(bsdf, wi, wo)
+    return np.nan_to_num(value, nan=-1.0), np.nan_to_num(pdf, nan=-1.0)
+
+
+def _close(a, b, rtol=DEDUP_RTOL):
+    a, b = np.asarray(a), np.asarray(b)
+    if a.shape != b.shape:          # e.g. a spectral and an RGB channel count
+        return False
+    scale = np.maximum(np.abs(a), np.abs(b))
+    return bool(np.all(np.abs(a - b) <= rtol * scale + 1e-6 * rtol * max(scale.max(), 1e-30)))
+
+
+def same_bsdf(sig_a, sig_b):
+    """Whether two signatures (:func:`_signature`: eval and pdf on the same pairs) agree
+    within :data:`DEDUP_RTOL`."""
+    return _close(sig_a[0], sig_b[0]) and _close(sig_a[1], sig_b[1])
+
+
+def dedup(reference, cands):
+    """``(kept, same_as_reference, not_loadable)``: ``kept`` is ``[(material, [names it
+    absorbed], exact)]`` in the candidates' order, the first of each group of equal
+    BSDFs kept, ``exact`` when it is the reference's BRDF in another model (Lambert for
+    Mitsuba's ``diffuse``: a real alternative, maybe cheaper code);
+    ``same_as_reference`` names the candidates that are the reference itself (its
+    plugin, equal BSDF: not a substitute for it), dropped; ``not_loadable`` lists
+    ``{"model", "reason"}`` of candidates the plugin refuses (e.g. a tinted fit's
+    ``brdf`` form, whose rescaled ks exceeds 1 in a channel: an ``rgb`` reflectance
+    must stay in [0, 1]), dropped."""
+    loaded, not_loadable = [], []
+    for c in cands:
+        try:
+            loaded.append((c, c.load()))
+        except ParameterError as exc:
+            not_loadable.append({"model": c.name, "reason": exc.allowed})
+    bsdfs = [reference.load()] + [b for _, b in loaded]
+    wi, wo = direction_pairs(bsdfs)
+    sigs = [_signature(b, wi, wo) for b in bsdfs]
+    kept, same_ref = [], []
+    for (c, _), sig in zip(loaded, sigs[1:]):
+        exact = same_bsdf(sig, sigs[0])
+        if exact and plugin_of(c) == plugin_of(reference):
+            same_ref.append(c.name)
+            continue
+        twin = next((k for k in kept if same_bsdf(sig, k[2])), None)
+        if twin is None:
+            kept.append((c, [], sig, exact))
+        else:
+            twin[1].append(c.name)
+    return [(c, same, exact) for c, same, _, exact in kept], same_ref, not_loadable
+
+
+# -- measurements --------------------------------------------------------------------
+
+def plugin_of(material):
+    """The plugin name of a material (its model's, else its spec's ``type``, else the
+    XML element's)."""
+    model = models.model_of(material)
+    if model is not None:
+        return model.plugin
+    spec = material.spec
+    if "type" in spec:
+        return str(spec["type"])
+    import xml.etree.ElementTree as ET
+    from ..materials import XML_KEY
+    return str(ET.fromstring(spec[XML_KEY]).get("type"))
+
+
+def code_path(material):
+    """What selects a material's compiled code: its plugin and its string and boolean
+    parameters (numbers and colours are data to the same kernels)."""
+    plugin = plugin_of(material)
+    switches = sorted((k, v) for k, v in models.params_of(material).items()
+                      if isinstance(v, (str, bool)))
+    return plugin + ("(" + ", ".join(f"{k}={v}" for k, v in switches) + ")" if switches else "")
+
+
+def converged(scene, material, spp, res, seeds):
+    """The converged render of ``material`` in two independent halves: ``{"image"}``
+    (their mean), the noise constant ``c`` and its standard error ``c_se``, the
+    ``half_spp`` and the halves' mean render ``seconds``, and ``halves_error`` (mean
+    ΔE2000 of one half against the other)."""
+    half = max(1, spp // 2)
+    a, b = (render(scene, material, spp=half, res=res, seed=s, progress=False)
+            for s in seeds)
+    ia, ib = a.image.astype(np.float64), b.image.astype(np.float64)
+    m = (ia + ib) / 2
+    d = ((ia - ib) ** 2 / (m ** 2 + metrics.RELMSE_EPS)).mean(axis=-1).ravel() / 2
+    rel = float(d.mean())
+    c = cost.noise_constant([half], [rel])
+    c_se = half * float(d.std(ddof=1)) / math.sqrt(d.size) if d.size > 1 else float("nan")
+    return {"image": m.astype(np.float32), "c": c, "c_se": c_se, "relmse": rel,
+            "half_spp": half,
+            "seconds": (a.seconds + b.seconds) / 2,
+            "halves_error": metrics.delta_e2000_mean(a.image, b.image)}
+
+
+def time_code_paths(scene, chosen, res, repeats, min_seconds, seed):
+    """Seconds per spp in ``scene`` of each code path in ``chosen`` (``{path:
+    (material, estimate)}``, ``estimate`` the short converged renders' seconds per spp):
+    ``repeats`` renders of at least ``min_seconds`` each, **interleaved** (path 1, 2,
+    ..., then again), so that a shared machine's changing load falls on every path
+    alike and shows in the spread.  A path's spp is set from its estimate, corrected by
+    the ratio measured/estimated of the paths timed before it; a first render that falls
+    short sets it again and is not kept.  The spp is rounded by
+    :func:`~brdfkit.studies.cost.round_spp`, so that :func:`~brdfkit.render.render` runs
+    a few large passes, not one per sample.
+    Returns ``{path: {"seconds_per_spp", "spread", "spp", "seconds"} or an exception}``."""
+    def spp_for(per, factor=1.3):
+        return cost.round_spp(min(MAX_SPP, math.ceil(factor * min_seconds / per)), res)
+    spp, times, out, ratios = {}, {p: [] for p in chosen}, {}, []
+    for rep in range(repeats):
+        for path, (material, estimate) in chosen.items():
+            if path in out:
+                continue
+            try:
+                if rep == 0:
+                    ratio = statistics.median(ratios) if ratios else 1 / 1.3
+                    spp[path] = spp_for(max(estimate * ratio, 1e-7))
+                attempt = 0
+                while True:
+                    r = render(scene, material, spp=spp[path], res=res,
+                               seed=seed + 101 + 7 * rep + attempt, progress=False)
+                    attempt += 1
+                    if rep > 0 or r.seconds >= min_seconds or spp[path] >= MAX_SPP or \
+                            attempt == 4:
+                        break
+                    spp[path] = spp_for(max(r.seconds, 1e-7) / spp[path])
+                if rep == 0:
+                    ratios.append(r.seconds / spp[path] / max(estimate, 1e-12))
+                times[path].append(r.seconds)
+            except Exception as exc:
+                out[path] = exc
+    for path, ts in times.items():
+        if path in out:
+            continue
+        sps = [t / spp[path] for t in ts]
+        out[path] = {"seconds_per_spp": statistics.median(sps),
+                     "spread": (max(sps) - min(sps)) / 2 if len(sps) > 1 else None,
+                     "spp": spp[path], "seconds": ts}
+    return out
+
+
+# -- the study -----------------------------------------------------------------------
+
 @dataclasses.dataclass
 class Config(StudyConfig):
-    """The selection's settings (``reference`` is required)."""
+    """The selection's settings: ``references`` x ``scenes`` (``references`` is
+    required; a report runs its own scenes where the table sets none)."""
     NAME = "select"
-    scene: str = "point"
-    reference: Optional[Material] = None
+    references: Tuple[Material, ...] = ()
+    scenes: Tuple[str, ...] = ("point",)
     tolerance: float = 2.0
-    spp: int = 64
-    reference_spp: int = 512
-    res: int = 64
-    repeats: int = 5
+    target: float = cost.DEFAULT_TARGET
+    reference_spp: int = 256
+    res: int = 32
+    repeats: int = 2
+    min_seconds: float = cost.MIN_SECONDS
+    presets: bool = True
     seed: int = 0
 
     @classmethod
     def report_defaults(cls, materials, settings):
-        """The report's reference: its first microfacet material (a physically based
-        microfacet model without a diffuse base, by the registry), else its first."""
-        return {"reference": next((m for m in materials if models.is_microfacet(m)),
-                                  materials[0] if materials else None)}
+        """The report's references: its first physically based diffuse material and its
+        first microfacet material (a physically based microfacet model without a
+        diffuse base, by the registry), else its first material."""
+        def first(test):
+            return next((m for m in materials if test(models.model_of(m), m)), None)
+        diffuse = first(lambda mod, m: mod is not None and mod.family == "physically based"
+                        and mod.lobe == "diffuse")
+        metal = first(lambda mod, m: models.is_microfacet(m))
+        refs = tuple(m for m in (diffuse, metal) if m is not None)
+        return {"references": refs or tuple(materials[:1])}
 
     def _check(self, p):
-        check_scene(p, "scene", self.scene)
-        if not isinstance(self.reference, Material):
-            raise ParameterError(p("reference"), self.reference, "a material")
+        if not self.references or not all(isinstance(r, Material) for r in self.references):
+            raise ParameterError(p("references"), list(self.references),
+                                 "a non-empty list of materials")
+        if isinstance(self.scenes, str) or not self.scenes:
+            raise ParameterError(p("scenes"), self.scenes, "a non-empty list of scene names "
+                                 "(brdfkit scenes) or XML files")
+        for s in self.scenes:
+            check_scene(p, "scenes", s)
         if isinstance(self.tolerance, bool) or not isinstance(self.tolerance, (int, float)) \
                 or not self.tolerance > 0:
             raise ParameterError(p("tolerance"), self.tolerance, "a mean ΔE2000 > 0")
-        check_int(p, "spp", self.spp, 1, MAX_SPP)
-        check_int(p, "reference_spp", self.reference_spp, 1, MAX_SPP)
+        if isinstance(self.target, bool) or not isinstance(self.target, (int, float)) \
+                or not 0 < self.target < 1:
+            raise ParameterError(p("target"), self.target, "a relMSE in (0, 1)")
+        check_int(p, "reference_spp", self.reference_spp, 2, MAX_SPP)
         check_int(p, "res", self.res, *RES_RANGE)
         check_int(p, "repeats", self.repeats, 1)
+        if isinstance(self.min_seconds, bool) or \
+                not isinstance(self.min_seconds, (int, float)) or not self.min_seconds > 0:
+            raise ParameterError(p("min_seconds"), self.min_seconds, "seconds > 0")
+        if not isinstance(self.presets, bool):
+            raise ParameterError(p("presets"), self.presets, "true or false")
         check_int(p, "seed", self.seed, 0)
 
 
+def _error_record(material, scene, exc):
+    return {"material": material, "scene": scene, "error": f"{type(exc).__name__}: {exc}",
+            "traceback": traceback.format_exc()}
+
+
+def _pick(rows, tolerance):
+    """The cheapest row within ``tolerance``, ties (within the larger cost spread) to
+    the first (simplest); None if no row qualifies."""
+    ok = [r for r in rows if r["error"] <= tolerance and _finite(r["seconds"])]
+    if not ok:
+        return None
+    cheapest = min(ok, key=lambda r: r["seconds"])
+
+    def spread(r):
+        s = r["seconds_spread"]
+        return s if s is not None and math.isfinite(s) else 0.0
+    tied = [r for r in ok if r["seconds"] - cheapest["seconds"] <=
+            max(spread(r), spread(cheapest))]
+    return tied[0]                      # rows keep the candidate order: simplest first
+
+
+def _finite(x):
+    return x is not None and math.isfinite(x)
+
+
+def _cost(row, timing, target):
+    """Fill ``row``'s cost from its noise constant and its code path's ``timing``: the
+    time to error at ``target`` (at least one spp: a noiseless image, c = 0, needs one)
+    and its spread."""
+    sps, c, se = timing["seconds_per_spp"], row["noise_constant"], row["noise_constant_se"]
+    if not _finite(c):
+        c = 0.0 if row["noise_relmse"] == 0 else float("nan")
+    seconds = cost.time_to_error(max(c, target), target, sps)
+    rel = (timing["spread"] / sps if sps > 0 and _finite(timing["spread"]) else 0.0) + \
+        (se / c if c > 0 and _finite(se) else 0.0)
+    row.update(seconds=seconds if _finite(seconds) else None,
+               seconds_spread=seconds * rel if _finite(seconds) else None,
+               seconds_per_spp=sps, seconds_per_spp_spread=timing["spread"],
+               timing_spp=timing["spp"])
+
+
 def run(config):
-    """The selection (a :class:`Config`); returns ``{"recommended", "candidates", ...}``."""
+    """The selection matrix (a :class:`Config`); see the module docstring for the data.
+    A reference whose candidates cannot be made (a fit raises), or a candidate whose
+    render raises, fails alone: listed in ``errors``."""
     config.check()
-    scene, reference, tolerance = config.scene, config.reference, config.tolerance
-    spp, reference_spp, res, repeats, seed = (config.spp, config.reference_spp, config.res,
-                                              config.repeats, config.seed)
-    ref_img = render(scene, reference, spp=reference_spp, res=res, seed=seed + 7,
-                     progress=False).image
-    rows = []
-    for m in candidates(reference, seed):
-        img = render(scene, m, spp=reference_spp, res=res, seed=seed + 11, progress=False).image
-        times = [render(scene, m, spp=spp, res=res, seed=seed + k, progress=False).seconds
-                 for k in range(repeats + 1)][1:]
-        # the converged images' own noise sets a floor: report it with the error
-        rows.append({"model": m.name, "params": m.spec,
-                     "error": metrics.delta_e2000_mean(img, ref_img),
-                     "seconds": statistics.median(times),
-                     "seconds_spread": (max(times) - min(times)) / 2})
-    ok = [r for r in rows if r["error"] <= tolerance]
-    best = None
-    if ok:
-        cheapest = min(ok, key=lambda r: r["seconds"])
-        tied = [r for r in ok if r["seconds"] - cheapest["seconds"] <=
-                max(r["seconds_spread"], cheapest["seconds_spread"])]
-        best = tied[0]                  # rows keep the candidate order: simplest first
-    return {"scene": str(scene), "reference": reference.name, "reference_bsdf": reference.spec,
-            "tolerance": tolerance, "spp": spp, "reference_spp": reference_spp,
-            "recommended": best, "candidates": rows}
+    res, spp, seed = config.res, config.reference_spp, config.seed
+    prepared, errors = [], []
+    for ref in config.references:
+        try:
+            prepared.append((ref, *dedup(ref, candidates(ref, seed, config.presets))))
+        except Exception as exc:
+            errors.append(_error_record(ref.name, None, exc))
+    matrix, timings = [], []
+    for scene in config.scenes:
+        shots, cells = {}, []                  # BSDF spec -> converged record
+        for ref, kept, same_ref, refused in prepared:
+            try:
+                ref_shot = converged(scene, ref, spp, res, (seed + 7, seed + 8))
+            except Exception as exc:
+                errors.append(_error_record(ref.name, str(scene), exc))
+                continue
+            rows = []
+            for material, same_as, exact in kept:
+                key = json.dumps(material.spec, sort_keys=True, default=str)
+                try:
+                    if key not in shots:
+                        shots[key] = converged(scene, material, spp, res,
+                                               (seed + 11, seed + 12))
+                except Exception as exc:
+                    errors.append(_error_record(material.name, str(scene), exc))
+                    continue
+                shot = shots[key]
+                rows.append({"model": material.name, "params": material.spec,
+                             "error": metrics.delta_e2000_mean(shot["image"],
+                                                               ref_shot["image"]),
+                             "seconds": None, "seconds_spread": None,
+                             "seconds_per_spp": None, "seconds_per_spp_spread": None,
+                             "timing_spp": None, "noise_constant": shot["c"],
+                             "noise_constant_se": shot["c_se"], "noise_spp": shot["half_spp"],
+                             "noise_relmse": shot["relmse"],
+                             "code_path": code_path(material), "same_as": same_as,
+                             "exact": exact,
+                             "_material": material, "_per": shot["seconds"] / shot["half_spp"]})
+            cells.append({"reference": ref.name, "scene": str(scene),
+                          "reference_bsdf": ref.spec,
+                          "noise_floor": ref_shot["halves_error"] / math.sqrt(2),
+                          "same_as_reference": same_ref, "not_loadable": refused,
+                          "candidates": rows})
+        chosen = {}                            # code path -> (a material, its estimate)
+        for cell in cells:
+            for row in cell["candidates"]:
+                if row["error"] <= config.tolerance and row["code_path"] not in chosen:
+                    chosen[row["code_path"]] = (row["_material"], row["_per"])
+        timed = time_code_paths(scene, chosen, res, config.repeats, config.min_seconds, seed)
+        for path, t in list(timed.items()):
+            if isinstance(t, Exception):
+                errors.append({"material": chosen[path][0].name, "scene": str(scene),
+                               "error": f"{type(t).__name__}: {t}", "traceback": ""})
+                del timed[path]
+            else:
+                timings.append({"scene": str(scene), "code_path": path,
+                                "timed_with": chosen[path][0].name, **t})
+        for cell in cells:
+            for row in cell["candidates"]:
+                if timed.get(row["code_path"]):
+                    _cost(row, timed[row["code_path"]], config.target)
+                del row["_material"], row["_per"]
+            cell["recommended"] = _pick(cell["candidates"], config.tolerance)
+            matrix.append(cell)
+    data = {"references": [r.name for r in config.references],
+            "reference_bsdfs": [r.spec for r in config.references],
+            "scenes": [str(s) for s in config.scenes], "tolerance": config.tolerance,
+            "target": config.target, "res": res, "reference_spp": spp,
+            "repeats": config.repeats, "min_seconds": config.min_seconds,
+            "matrix": matrix, "timings": timings, "errors": errors}
+    if len(config.references) == 1 and len(config.scenes) == 1:
+        cell = matrix[0] if matrix else {"recommended": None, "candidates": []}
+        data.update(scene=str(config.scenes[0]), reference=config.references[0].name,
+                    reference_bsdf=config.references[0].spec,
+                    recommended=cell["recommended"], candidates=cell["candidates"])
+    return data
+
+
+# -- figures and summary ---------------------------------------------------------------
+
+MARKERS = "osD^vP*X<>hp"
+
+
+def styles(data):
+    """``{candidate name: (colour, marker)}``, one distinct pair per name in the data."""
+    from .. import plots
+    names = list(dict.fromkeys(r["model"] for c in data["matrix"] for r in c["candidates"]))
+    cmap = plots.plt.get_cmap("tab20")
+    return {n: (cmap((2 * k) % 20 + (k // 10) % 2), MARKERS[k % len(MARKERS)])
+            for k, n in enumerate(names)}
 
 
 def figures(data, out, prefix="select"):
+    """One small-multiples figure: per cell (rows references, columns scenes) each
+    candidate's cost (seconds to the noise target) against its error; the recommended
+    one ringed; untimed candidates (beyond the tolerance) hollow at the right edge."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
     from .. import plots
-    fig, ax = plots.plt.subplots(figsize=(4.6, 3.2))
-    for r in data["candidates"]:
-        best = data["recommended"] is not None and r["model"] == data["recommended"]["model"]
-        ax.plot(r["seconds"], r["error"], "o", ms=6 if best else 4,
-                color="C3" if best else "C0")
-        ax.annotate(r["model"], (r["seconds"], r["error"]), fontsize=5,
-                    xytext=(3, 3), textcoords="offset points")
-    ax.axhline(data["tolerance"], color="C3", ls="--", lw=0.8, label="tolerance")
-    ax.set_yscale("log")
-    ax.set_xlabel(f"render seconds at {data['spp']} spp", fontsize=7)
-    ax.set_ylabel("mean ΔE2000 against the reference", fontsize=7)
-    ax.tick_params(labelsize=6)
-    ax.legend(fontsize=6)
-    ax.set_title(f"{data['reference']} in {os.path.basename(data['scene'])}", fontsize=8)
+    cells = {(c["reference"], c["scene"]): c for c in data["matrix"]}
+    refs = [r for r in data["references"] if any(k[0] == r for k in cells)]
+    scenes = data["scenes"]
+    if not refs:
+        return {}
+    style = styles(data)
+    nr, nc = len(refs), len(scenes)
+    errors = [r["error"] for c in data["matrix"] for r in c["candidates"]
+              if r["error"] is not None and math.isfinite(r["error"]) and r["error"] > 0]
+    ylim = (min(errors + [data["tolerance"]]) / 1.6, max(errors + [data["tolerance"]]) * 1.6)
+    fig, axes = plots.plt.subplots(nr, nc, figsize=(0.6 + 1.85 * nc, 0.5 + 1.75 * nr),
+                                   squeeze=False, sharey=True)
+    handles = {}
+    for i, ref in enumerate(refs):
+        for j, scene in enumerate(scenes):
+            ax = axes[i][j]
+            cell = cells.get((ref, scene))
+            ax.set_yscale("log")
+            ax.set_xscale("log")
+            ax.set_ylim(*ylim)
+            ax.grid(True, which="major", lw=0.3, color="0.85")
+            if i == 0:
+                ax.set_title(os.path.basename(scene), fontsize=8)
+            if j == 0:
+                ax.set_ylabel(f"{ref}\nmean ΔE2000", fontsize=7)
+            if i == nr - 1:
+                ax.set_xlabel("s to relMSE target", fontsize=6)
+            if cell is None:
+                ax.text(0.5, 0.5, "failed", transform=ax.transAxes, ha="center", fontsize=7)
+                continue
+            ax.axhline(data["tolerance"], color="C3", ls="--", lw=0.8)
+            rec = cell["recommended"]
+            edge = ax.get_yaxis_transform()
+            xs = [r["seconds"] for r in cell["candidates"] if r["seconds"]]
+            if xs:
+                ax.set_xlim(min(xs) / 3, max(xs) * 3)
+            for r in cell["candidates"]:
+                colour, marker = style[r["model"]]
+                err = max(r["error"], ylim[0])
+                if r["seconds"]:
+                    h, = ax.plot(r["seconds"], err, marker, color=colour, ms=4.5, ls="none",
+                                 mec="k", mew=0.3)
+                    if rec is not None and r["model"] == rec["model"]:
+                        ax.plot(r["seconds"], err, "o", ms=10, mfc="none", mec="C3", mew=1.2)
+                else:
+                    h, = ax.plot(0.97, err, marker, color=colour, ms=4, ls="none", mfc="none",
+                                 transform=edge)
+                handles.setdefault(r["model"], h)
+            ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 3.0)))
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+            ax.xaxis.set_minor_formatter(NullFormatter())
+            ax.tick_params(which="both", labelsize=6)
+    rows = math.ceil(len(handles) / 6)
+    fig.legend(list(handles.values()), list(handles), loc="lower center", fontsize=6,
+               ncol=min(6, len(handles)), frameon=False)
+    fig.suptitle(f"cost against error: dashed, tolerance ΔE {data['tolerance']:g}; ringed, "
+                 f"recommended; hollow at the right edge, beyond the tolerance and not timed "
+                 f"(target relMSE {data['target']:g}, {data['res']}² pixels)", fontsize=7)
+    fig.subplots_adjust(left=0.9 / (0.6 + 1.85 * nc), right=0.99, wspace=0.25, hspace=0.35,
+                        bottom=(0.45 + 0.14 * rows) / (0.5 + 1.75 * nr + 0.14 * rows),
+                        top=1 - 0.45 / (0.5 + 1.75 * nr))
     rel = f"{prefix}-cost-error.png"
     plots.save(fig, os.path.join(out, rel))
     return {"cost_error": rel}
 
 
+def _seconds(v):
+    return "-" if v is None else f"{v:.3g}"
+
+
 def summary(data):
-    """Lines for the terminal."""
-    lines = [f"{'candidate':<28}{'mean dE2000':>12}{'ms':>8}"]
-    lines += [f"{r['model'][:27]:<28}{r['error']:>12.2f}{r['seconds'] * 1e3:>8.1f}"
-              for r in data["candidates"]]
-    rec = data["recommended"]
-    return lines + [f"recommended: {rec['model'] if rec else 'none within the tolerance'}"]
+    """Lines for the terminal: the candidates of a single cell, or the matrix."""
+    lines = []
+    if "candidates" in data and len(data["matrix"]) <= 1:
+        lines.append(f"{'candidate':<28}{'mean dE2000':>12}{'s to target':>13}")
+        lines += [f"{r['model'][:27]:<28}{r['error']:>12.2f}{_seconds(r['seconds']):>13}"
+                  for r in data["candidates"]]
+        rec = data["recommended"]
+        lines.append(f"recommended: {rec['model'] if rec else 'none within the tolerance'}")
+    else:
+        width = max([len(r) for r in data["references"]] + [9]) + 2
+        lines.append(f"{'reference':<{width}}{'scene':<18}recommended (mean dE2000, s to "
+                     f"relMSE {data['target']:g})")
+        for c in data["matrix"]:
+            rec = c["recommended"]
+            what = (f"{rec['model']} ({rec['error']:.2f}, {_seconds(rec['seconds'])} s)"
+                    if rec else "none within the tolerance")
+            lines.append(f"{c['reference'][:width - 1]:<{width}}"
+                         f"{os.path.basename(c['scene'])[:17]:<18}{what}")
+    for e in data.get("errors", []):
+        lines.append(f"error: {e['material']}" + (f" in {e['scene']}" if e.get("scene") else "")
+                     + f": {e['error']}")
+    return lines

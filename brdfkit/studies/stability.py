@@ -275,6 +275,19 @@ def _sweep(models, exponents, roughness, angles, variants, samples, chi2_samples
             "chi2_samples": chi2_samples, "seconds": timings}
 
 
+def state_grid(points):
+    """(values, angles, grid) of one (variant, model)'s points: the grid holds each
+    point's index in :data:`STATES` at (angle, value), NaN where nothing was measured.
+    The axes are the points' own: a sub-grid sweep (the report's spectral pass) has
+    fewer values and angles than the main one."""
+    values = sorted({p["value"] for p in points})
+    angles = sorted({p["theta_deg"] for p in points})
+    grid = np.full((len(angles), len(values)), np.nan)
+    for p in points:
+        grid[angles.index(p["theta_deg"]), values.index(p["value"])] = STATES.index(p["state"])
+    return values, angles, grid
+
+
 def figures(data, out, prefix="stability"):
     """One heat map per (variant, model): parameter x angle, coloured by state."""
     from matplotlib.colors import ListedColormap
@@ -288,24 +301,21 @@ def figures(data, out, prefix="stability"):
             pts = [p for p in data["points"] if p["variant"] == variant and p["model"] == model]
             if not pts:
                 continue
-            values = sorted({p["value"] for p in pts})
-            angles = data["angles"]
-            grid = np.zeros((len(angles), len(values)))
-            fig, ax = plots.plt.subplots(figsize=(0.5 * len(values) + 1.8, 0.28 * len(angles)
-                                                  + 1.0))
+            values, angles, grid = state_grid(pts)
+            fig, ax = plots.plt.subplots(figsize=(4.0, 3.0))     # one size: panels align
             for p in pts:
                 i, j = angles.index(p["theta_deg"]), values.index(p["value"])
-                grid[i, j] = STATES.index(p["state"])
                 if p["state"] != "ok":
-                    ax.text(j, i, p["state"][:4], ha="center", va="center", fontsize=5,
+                    ax.text(j, i, p["state"][:4], ha="center", va="center", fontsize=6,
                             color="white")
-            ax.imshow(grid, cmap=colours, vmin=-0.5, vmax=len(STATES) - 0.5, aspect="auto",
-                      origin="lower")
-            ax.set_xticks(range(len(values)), [f"{v:g}" for v in values], fontsize=6,
+            ax.imshow(np.ma.masked_invalid(grid), cmap=colours.with_extremes(bad="#bbbbbb"),
+                      vmin=-0.5, vmax=len(STATES) - 0.5, aspect="auto", origin="lower")
+            ax.set_xticks(range(len(values)), [f"{v:g}" for v in values], fontsize=7,
                           rotation=45)
-            ax.set_yticks(range(len(angles)), [f"{a:g}°" for a in angles], fontsize=6)
-            ax.set_xlabel(pts[0]["parameter"], fontsize=7)
-            ax.set_title(f"{model} ({variant})", fontsize=7)
+            ax.set_yticks(range(len(angles)), [f"{a:g}°" for a in angles], fontsize=7)
+            ax.set_xlabel(pts[0]["parameter"], fontsize=8)
+            ax.set_ylabel("θi", fontsize=8)
+            ax.set_title(f"{model} ({variant})", fontsize=8)
             slug = "".join(c if c.isalnum() else "-" for c in f"{model}-{variant}")
             rel = f"{prefix}-{slug}.png"
             plots.save(fig, os.path.join(out, rel))

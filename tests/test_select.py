@@ -1,0 +1,207 @@
+"""The select study: per reference and scene, the cheapest adequate model; its dedup,
+its matrix JSON, its command line and its report page."""
+
+import json
+import os
+
+import pytest
+
+from brdfkit.cli import main
+from brdfkit.errors import ParameterError
+from brdfkit.materials import Material, resolve
+from brdfkit.studies import select
+
+SHARP_METALS = ("ggx-0.1", {"type": "roughconductor", "distribution": "ggx", "alpha": 0.05,
+                            "material": "none"})
+#: A quick measurement: tiny images, timed renders of 20 ms (shape tests only).
+QUICK = dict(res=16, reference_spp=32, min_seconds=0.02, presets=False)
+
+
+@pytest.fixture(autouse=True)
+def _variant():
+    import brdfkit
+    brdfkit.set_variant("llvm_ad_rgb")
+
+
+def run_cli(args, capsys):
+    code = main(args)
+    return code, capsys.readouterr()
+
+
+def names(cell):
+    return [r["model"] for r in cell["candidates"]]
+
+
+def test_lambert_for_a_diffuse_reference_in_every_scene():
+    from brdfkit.scenes import available
+    scenes = tuple(s for s in ("point", "furnace", "studio") if s in available())
+    d = select.run(select.Config(references=(resolve("diffuse"),), scenes=scenes,
+                                 tolerance=2.0, res=24, reference_spp=128, presets=False))
+    assert [c["scene"] for c in d["matrix"]] == list(scenes) and not d["errors"]
+    for cell in d["matrix"]:
+        assert cell["recommended"]["model"] == "lambert", (cell["scene"], cell["candidates"])
+        lam = cell["candidates"][0]
+        # Lambert at the reference's albedo is Mitsuba's diffuse BRDF: found equal, and kept
+        # (another model's code, not the reference itself); its error is the noise alone
+        assert lam["model"] == "lambert" and lam["exact"] and lam["error"] < 1.0
+        assert lam["seconds"] > 0 and lam["seconds_per_spp"] > 0
+
+
+@pytest.mark.parametrize("metal", SHARP_METALS)
+def test_never_lambert_for_a_sharp_metal_under_a_point_light(metal):
+    d = select.run(select.Config(references=(resolve(metal),), scenes=("point",),
+                                 tolerance=2.0, res=24, reference_spp=128,
+                                 min_seconds=0.05, presets=False))
+    assert d["recommended"] is None or d["recommended"]["model"] != "lambert"
+    lam = next(c for c in d["candidates"] if c["model"] == "lambert")
+    assert lam["error"] > 2.0
+
+
+def test_dedup_folds_the_brdf_form_into_the_normalised_fit_and_keeps_the_lighting_form():
+    ref = resolve("ggx-0.1")
+    cands = select.candidates(ref, presets=False)
+    before = [c.name for c in cands]
+    assert {"phong-normalized (fitted)", "phong-brdf (fitted)",
+            "phong-lighting (fitted)"} <= set(before)
+    kept, same_ref, refused = select.dedup(ref, cands)
+    after = {m.name: same for m, same, _ in kept}
+    assert "phong-brdf (fitted)" not in after
+    assert after["phong-normalized (fitted)"] == ["phong-brdf (fitted)"]
+    # 1/cos(theta_l) away from normal incidence: another BRDF, so it stays
+    assert "phong-lighting (fitted)" in after and after["phong-lighting (fitted)"] == []
+    assert same_ref == [] and refused == []
+    assert [n for n in before if n in after] == list(after)        # the order is kept
+
+
+def test_dedup_keeps_an_equal_brdf_of_another_model_and_drops_the_reference_itself():
+    ref = Material("grey diffuse", {"type": "diffuse", "reflectance": 0.5})
+    lam = Material("lam", {"type": "lambert", "reflectance": 0.5})
+    same = Material("same", {"type": "diffuse", "reflectance": 0.5})
+    darker = Material("darker", {"type": "lambert", "reflectance": 0.4})
+    twin = Material("twin", {"type": "lambert", "reflectance": 0.5})
+    kept, same_ref, _ = select.dedup(ref, [lam, same, darker, twin])
+    assert [(m.name, s, exact) for m, s, exact in kept] == \
+        [("lam", ["twin"], True), ("darker", [], False)]
+    assert same_ref == ["same"]
+
+
+def test_the_matrix_json_has_a_cell_per_reference_and_scene():
+    refs = (resolve("diffuse"), resolve("ggx-0.3"))
+    d = select.run(select.Config(references=refs, scenes=("point", "furnace"), **QUICK))
+    assert [(c["reference"], c["scene"]) for c in d["matrix"]] == \
+        [("diffuse", "point"), ("ggx-0.3", "point"), ("diffuse", "furnace"),
+         ("ggx-0.3", "furnace")]
+    assert "recommended" not in d and "candidates" not in d        # several cells: matrix only
+    json.dumps(d)                                                    # JSON-able
+    for cell in d["matrix"]:
+        assert set(cell) >= {"reference", "scene", "recommended", "candidates", "noise_floor",
+                             "same_as_reference", "not_loadable"}
+        rec = cell["recommended"]
+        assert rec is None or (set(rec) >= {"model", "params", "error", "seconds"} and
+                               rec["error"] <= d["tolerance"] and rec["seconds"] > 0)
+        for r in cell["candidates"]:
+            assert set(r) >= {"model", "params", "error", "seconds", "seconds_spread",
+                              "seconds_per_spp", "noise_constant", "code_path", "same_as"}
+            # within the tolerance -> timed (its code path, in this scene)
+            assert r["error"] > d["tolerance"] or r["seconds"] is not None
+    # the timing is per code path and scene: one record each, shared by the references
+    keys = [(t["scene"], t["code_path"]) for t in d["timings"]]
+    assert len(keys) == len(set(keys))
+    assert all(t["seconds_per_spp"] > 0 for t in d["timings"])
+
+
+def test_one_reference_and_one_scene_keep_the_top_level_recommended_and_candidates(
+        tmp_path, capsys):
+    j = tmp_path / "s.json"
+    code, out = run_cli(["study", "select", "--scene", "point", "--tolerance", "3", "--res",
+                         "16", "--reference-spp", "64", "--json", str(j), "--out",
+                         str(tmp_path / "s"), "diffuse"], capsys)
+    d = json.loads(j.read_text())
+    assert code == 0 and set(d["recommended"]) >= {"model", "params", "error", "seconds"}
+    assert d["scene"] == "point" and d["reference"] == "diffuse"
+    assert len(d["matrix"]) == 1 and d["matrix"][0]["recommended"] == d["recommended"]
+    assert d["candidates"] == d["matrix"][0]["candidates"] and len(d["candidates"]) >= 6
+    assert "recommended: lambert" in out.out
+    assert os.path.exists(tmp_path / "s" / d["files"]["cost_error"])
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--scene", "point", "--scene", "moon", "--tolerance", "2", "diffuse"], "--scene='moon'"),
+    (["--scene", "nope/x.xml", "--tolerance", "2", "diffuse"], "--scene"),
+    (["--scene", "point", "--tolerance", "0", "diffuse"], "--tolerance"),
+    (["--scene", "point", "--tolerance", "1", "--target", "2", "diffuse"], "--target"),
+    (["--scene", "point", "--tolerance", "1", "nope"], "catalog name"),
+])
+def test_bad_input_fails_before_work_with_one_line(args, needle, capsys, monkeypatch):
+    def no_work(*a, **k):
+        raise AssertionError("work started")
+    monkeypatch.setattr(select, "run", no_work)
+    code, cap = run_cli(["study", "select", *args], capsys)
+    assert code == 2 and needle in cap.err and "Traceback" not in cap.err
+    assert len(cap.err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("make, prefix, name", [
+    (lambda: select.Config(references=(resolve("diffuse"),), tolerance=-1), "studies.select",
+     "studies.select.tolerance"),
+    (lambda: select.Config(references=(resolve("diffuse"),), tolerance=0), "--",
+     "--tolerance"),
+    (lambda: select.Config(references=(resolve("diffuse"),), repeats=0), None, "repeats"),
+    (lambda: select.Config(references=(resolve("diffuse"),), target=0), None, "target"),
+    (lambda: select.Config(references=(resolve("diffuse"),), min_seconds=0), None,
+     "min_seconds"),
+    (lambda: select.Config(references=(resolve("diffuse"),), scenes=()), "studies.select",
+     "studies.select.scenes"),
+    (lambda: select.Config(references=(resolve("diffuse"),), scenes=("point", "moon")),
+     "studies.select", "studies.select.scenes"),
+    (lambda: select.Config(), "studies.select", "studies.select.references"),
+])
+def test_config_errors_name_the_parameter(make, prefix, name):
+    with pytest.raises(ParameterError) as info:
+        make().check(prefix)
+    assert info.value.name == name
+    assert str(info.value).startswith(f"{name}=") and "\n" not in str(info.value)
+
+
+def test_report_defaults_and_the_reports_scenes(tmp_path):
+    from brdfkit.report import jobs, load_spec
+    mats = [resolve(m) for m in ("lambert", "phong-brdf", "ggx-0.3", "orennayar-0.3",
+                                 "ggx-0.1")]
+    c = select.Config.from_settings({}, mats, 3)
+    assert [r.name for r in c.references] == ["orennayar-0.3", "ggx-0.3"]
+    assert (c.scenes, c.tolerance, c.reference_spp, c.res, c.repeats, c.seed) == \
+        (("point",), 2.0, 256, 32, 2, 3)
+    c = select.Config.from_settings({}, [resolve("diffuse")], 0)
+    assert [r.name for r in c.references] == ["diffuse"]
+    spec = tmp_path / "s.toml"
+    spec.write_text('name = "st"\nmaterials = ["lambert", "ggx-0.3"]\n'
+                    'scenes = ["point", "furnace"]\nchecks = ["finite"]\nstudies = ["select"]\n')
+    job = next(j for j in jobs.plan(load_spec(str(spec))) if j["kind"] == "study")
+    assert job["params"]["scenes"] == ["point", "furnace"]        # the report's scenes
+    spec.write_text(spec.read_text().replace('studies = ["select"]\n',
+                                             '[studies.select]\nscenes = ["point"]\n'))
+    job = next(j for j in jobs.plan(load_spec(str(spec))) if j["kind"] == "study")
+    assert "scenes" not in job["params"] and job["params"]["settings"]["scenes"] == ["point"]
+
+
+def test_the_page_draws_the_matrix_and_the_cells_candidates():
+    from brdfkit.report.study_pages import PAGES
+    row = {"model": "lambert", "params": {}, "error": 0.5, "seconds": 0.002,
+           "seconds_spread": 0.0005, "seconds_per_spp": 5e-5, "seconds_per_spp_spread": 1e-6,
+           "noise_constant": 0.04, "noise_constant_se": 0.01, "code_path": "lambert",
+           "same_as": ["phong-brdf (fitted)"], "exact": False}
+    far = {**row, "model": "m<2>", "error": 9.0, "seconds": None, "seconds_spread": None,
+           "seconds_per_spp": None, "same_as": []}
+    data = {"references": ["r<1>"], "scenes": ["point", "sky"], "tolerance": 2.0,
+            "target": 1e-3, "res": 32, "min_seconds": 0.25, "errors": [],
+            "files": {"cost_error": "select-cost-error.png"},
+            "matrix": [{"reference": "r<1>", "scene": "point", "recommended": row,
+                        "candidates": [row, far], "noise_floor": 0.1},
+                       {"reference": "r<1>", "scene": "sky", "recommended": None,
+                        "candidates": [far], "noise_floor": 0.2}]}
+    html = PAGES["select"](data, ".")
+    assert "Study: model selection for r&lt;1&gt;" in html and "m&lt;2&gt;" in html
+    assert html.count("<details>") == 2 and "none within tolerance" in html
+    assert "No candidate is within the tolerance" in html and "not timed" in html
+    assert "2 ms" in html and "same BSDF as: phong-brdf (fitted)" in html
+    assert "select-cost-error.png" in html
