@@ -181,7 +181,10 @@ def _compare(a, r, n1, n2, cos_min):
         finite &= ok
         sensitivity = dr.maximum(dr.abs(n1[c] - a[c]), dr.abs(n2[c] - a[c]))
         allowed = SAFETY * sensitivity + floor * scale + ABSOLUTE_FLOOR * typical + 1e-30
-        rel = dr.maximum(rel, dr.select(ok & (scale > 0), diff / scale, 0.0))
+        # the relative asymmetry of values that matter: at least ABSOLUTE_FLOOR of the
+        # typical value (0 against 1e-38 where a lobe underflows is not an asymmetry)
+        rel = dr.maximum(rel, dr.select(ok & (scale > ABSOLUTE_FLOOR * typical) & (scale > 0),
+                                        diff / scale, 0.0))
         excess = dr.maximum(excess, dr.select(ok & dr.isfinite(allowed), diff / allowed, 0.0))
         diff_max = dr.maximum(diff_max, dr.select(ok, diff, 0.0))
     dr.eval(rel, excess, finite, diff_max)
@@ -231,7 +234,10 @@ def reciprocity(bsdf, pairs=1_000_000, seed=0, batch=1 << 20, tolerance=None):
     -------
     CheckResult
         figures: ``max_rel_error`` and ``rms_rel_error`` of |f(wi,wo) - f(wo,wi)| /
-        max(f(wi,wo), f(wo,wi)) (after the eta^2 factors); ``worst_pair`` (theta/phi
+        max(f(wi,wo), f(wo,wi)) (after the eta^2 factors) over the pairs whose larger
+        value is at least ``ABSOLUTE_FLOOR`` times the typical one (where a lobe
+        underflows to 0 on one side and not quite on the other, a relative asymmetry of
+        1 between two values near 1e-38 says nothing); ``worst_pair`` (theta/phi
         in degrees and both values); ``violations`` (pairs beyond the float32
         threshold); ``eta`` and how it was found; ``adjoint`` (the same figures
         for f_importance(wi, wo) against f_radiance(wo, wi)); ``effects``.
