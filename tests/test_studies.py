@@ -244,6 +244,28 @@ def test_a_changed_study_setting_changes_only_the_study_jobs_hash(tmp_path):
     assert next(x for x in b if x["kind"] == "study")["params"]["settings"] == {"tolerance": 3.0}
 
 
+def test_an_edited_scene_file_changes_the_hash_of_the_study_that_renders_it(tmp_path):
+    """A study's job carries the text of the scenes its configuration renders (defaults
+    included: select runs the report's scenes), as a render job does."""
+    import shutil
+    from brdfkit import scenes
+    from brdfkit.report import jobs, load_spec
+    mine = tmp_path / "mine.xml"
+    shutil.copy(scenes.path_of("point"), mine)
+    path = tmp_path / "s.toml"
+    path.write_text(f'materials = ["ggx-0.1"]\nscenes = ["{mine}"]\nchecks = []\n'
+                    f'[studies.select]\ntolerance = 2.0\n')
+
+    def study_hash():
+        return next(j["hash"] for j in jobs.plan(load_spec(str(path))) if j["kind"] == "study")
+
+    before = study_hash()
+    mine.write_text(mine.read_text().replace('<float name="fov" value="30"/>',
+                                             '<float name="fov" value="31"/>'))
+    assert '"31"' in mine.read_text()
+    assert study_hash() != before
+
+
 def test_fit_passes_its_model_to_fit_one_and_a_bad_model_is_bad_input(monkeypatch):
     from brdfkit.errors import ParameterError
     seen = []

@@ -59,6 +59,21 @@ def _scene_params(scene):
         return {"scene": scene, "path": path, "text": f.read()}
 
 
+def _study_scene_texts(mod, params, spec):
+    """``{scene: XML text}`` of the scenes a study's configuration renders (its
+    ``scene`` and ``scenes`` fields, defaults included), so that an edited scene file
+    changes the study job's hash as it does a render's."""
+    settings = {"scenes": params["scenes"], **params["settings"]} if "scenes" in params \
+        else params["settings"]
+    cfg = mod.Config.from_settings(settings, spec["materials"], params["seed"],
+                                   prefix=f"studies.{params['study']}")
+    names = []
+    for field in ("scene", "scenes"):
+        value = getattr(cfg, field, None)
+        names += [value] if isinstance(value, str) else list(value or ())
+    return {str(n): _scene_params(n)["text"] for n in dict.fromkeys(names)}
+
+
 def plan(spec):
     """The list of jobs for a checked spec (see :mod:`brdfkit.report.spec`)."""
     from ..validate import significance_shares
@@ -122,6 +137,7 @@ def plan(spec):
         # A study with a `scenes` setting that its table leaves out runs the report's.
         if "scenes" in module(study).Config.__dataclass_fields__ and "scenes" not in settings:
             params["scenes"] = list(spec["scenes"])
+        params["scene_texts"] = _study_scene_texts(module(study), params, spec)
         jobs.append(job_("study", f"study {study}", params))
     return jobs
 
