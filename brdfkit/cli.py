@@ -489,12 +489,18 @@ def main(argv=None):
 
 def console():
     """The ``brdfkit`` command: :func:`main`, then exit with its code.  Once main has
-    returned, the outcome is decided and written: a Ctrl-C that arrives while the
-    interpreter exits (Dask's and the process pool's exit handlers run then) is
-    ignored, so that it cannot turn the exit code into a death by SIGINT."""
+    returned or raised, the outcome is decided and written: a Ctrl-C that arrives
+    while main prints its message, or while the interpreter exits (Dask's and the
+    process pool's exit handlers run then), is ignored (exit 130 if main was
+    interrupted), so that it cannot turn the exit code into a death by SIGINT."""
     import signal
-    code = main()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        try:
+            code = main()
+        finally:                        # from here on, Ctrl-C changes nothing
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except KeyboardInterrupt:           # one that arrived inside main's own handler
+        code = EXIT_INTERRUPTED
     sys.exit(code)
 
 
