@@ -87,8 +87,23 @@ class Material:
             return ET.fromstring(self.spec[XML_KEY]).get("type")
         return self.spec.get("type")
 
+    @property
+    def key(self):
+        """:func:`spec_key` of the spec: equal for equal BSDFs, whatever their names."""
+        return spec_key(self.spec)
+
     def __repr__(self):
         return f"Material({self.name!r}, {self.spec!r})"
+
+
+def spec_key(spec):
+    """The canonical text of a material spec: equal specs (dicts in any key order, or
+    the same XML text) have equal keys.  What deduplicating by BSDF compares.
+
+    >>> spec_key({"type": "phong", "exponent": 5}) == spec_key({"exponent": 5, "type": "phong"})
+    True
+    """
+    return json.dumps(spec, sort_keys=True, default=str)
 
 
 def is_xml_spec(spec):

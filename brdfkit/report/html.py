@@ -19,6 +19,7 @@ from string import Template
 from .. import plots
 from ..comparison import folder_name
 from ..io import atomic_write_text
+from ..materials import spec_key
 
 TEMPLATE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "template.html")
 CHECK_ORDER = ("energy", "reciprocity", "sampling", "finite")
@@ -282,8 +283,14 @@ def _reference_of(doc, m):
     """The names of the materials that name ``m`` as their reference."""
     if "reference_of" in m:
         return list(m.get("reference_of") or [])
+    return _compared_with(doc, m.get("name"))
+
+
+def _compared_with(doc, name):
+    """The names of the materials compared with the material called ``name`` (for a
+    results.json from before pairs, which does not list them)."""
     return [o.get("name") for o in doc.get("materials", [])
-            if isinstance(o, dict) and _reference_name(doc, o) == m.get("name")]
+            if isinstance(o, dict) and _reference_name(doc, o) == name]
 
 
 def _link(doc, name):
@@ -323,15 +330,14 @@ def _references(doc):
     scenes = list(dict.fromkeys(str(r.get("scene")) for r in recs))
     rows = {}                        # (name, BSDF) -> {scene: record}: a row per reference
     for r in recs:
-        key = (str(r.get("material")), json.dumps(r.get("bsdf"), sort_keys=True, default=str))
+        key = (str(r.get("material")), spec_key(r.get("bsdf")))
         rows.setdefault(key, {})[str(r.get("scene"))] = r
     body = []
     for (name, _), by_scene in rows.items():
         first = next(iter(by_scene.values()))
         of = first.get("reference_of")
         if of is None:
-            of = [o.get("name") for o in doc.get("materials", [])
-                  if isinstance(o, dict) and _reference_name(doc, o) == name]
+            of = _compared_with(doc, name)
         note = (f'<br><small>reference of: {", ".join(_link(doc, n) for n in of)}</small>'
                 if of else "")
         cells = []

@@ -59,14 +59,19 @@ def _scene_params(scene):
         return {"scene": scene, "path": path, "text": f.read()}
 
 
+def _study_settings(params):
+    """A study job's settings: its table's, with the report's ``scenes`` where the job
+    carries them (a study with a ``scenes`` field that its table leaves out)."""
+    settings = params.get("settings", {})
+    return {"scenes": params["scenes"], **settings} if "scenes" in params else settings
+
+
 def _study_scene_texts(mod, params, spec):
     """``{scene: XML text}`` of the scenes a study's configuration renders (its
     ``scene`` and ``scenes`` fields, defaults included), so that an edited scene file
     changes the study job's hash as it does a render's."""
-    settings = {"scenes": params["scenes"], **params["settings"]} if "scenes" in params \
-        else params["settings"]
-    cfg = mod.Config.from_settings(settings, spec["materials"], params["seed"],
-                                   prefix=f"studies.{params['study']}")
+    cfg = mod.Config.from_settings(_study_settings(params), spec["materials"],
+                                   params["seed"], prefix=f"studies.{params['study']}")
     names = []
     for field in ("scene", "scenes"):
         value = getattr(cfg, field, None)
@@ -99,7 +104,7 @@ def plan(spec):
         if ref is None:
             ref_key[m.name] = None
             continue
-        key = json.dumps(ref.spec, sort_keys=True, default=str)
+        key = ref.key
         ref_key[m.name] = key
         if any(k == key for k, _ in refs):
             continue
@@ -342,9 +347,7 @@ def _run_study(job, tmp, out):
     p = job["params"]
     mod = module(p["study"])
     mats = [_material(m) for m in p["materials"]]
-    settings = {"scenes": p["scenes"], **p.get("settings", {})} if "scenes" in p else \
-        p.get("settings", {})
-    cfg = mod.Config.from_settings(settings, mats, p["seed"],
+    cfg = mod.Config.from_settings(_study_settings(p), mats, p["seed"],
                                    prefix=f"studies.{p['study']}")
     data = mod.run(cfg)
     return data, mod.figures(data, tmp)

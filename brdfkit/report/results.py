@@ -21,6 +21,7 @@ import platform
 import subprocess
 
 from ..io import atomic_write_json, atomic_write_text
+from ..materials import spec_key
 from .spec import reference_of
 
 VOLATILE = {"seconds", "compile_seconds", "samples_per_second", "run"}
@@ -118,11 +119,6 @@ def outcome(doc):
     return "ok"
 
 
-def _bsdf_key(bsdf):
-    import json
-    return json.dumps(bsdf, sort_keys=True, default=str)
-
-
 def assemble(spec, job_list, results):
     """The results document (without the ``run`` block)."""
     by_kind = {}
@@ -177,14 +173,14 @@ def assemble(spec, job_list, results):
     for m in spec["materials"]:
         ref = reference_of(spec, m)
         if ref is not None:
-            compared.setdefault(_bsdf_key(ref.spec), []).append(m.name)
+            compared.setdefault(ref.key, []).append(m.name)
     references = []
     for job, res in by_kind.get("reference", []):
         mp = job["params"]["material"]
         references.append({"material": mp["name"], "bsdf": mp["spec"],
                            "scene": job["params"]["scene"]["scene"],
                            "spp": job["params"]["spp"],
-                           "reference_of": compared.get(_bsdf_key(mp["spec"]), []),
+                           "reference_of": compared.get(spec_key(mp["spec"]), []),
                            "status": "not run" if res is None else res["status"],
                            **(res["files"] if res is not None and res["status"] == "ok"
                               else {})})

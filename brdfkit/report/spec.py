@@ -309,11 +309,6 @@ def _expected_failures(spec, default):
     spec["expected_failures"] = {k: v for k, v in out.items() if v}
 
 
-def _spec_key(material):
-    import json
-    return json.dumps(material.spec, sort_keys=True, default=str)
-
-
 def _references(spec, default, base_dir=None):
     """Resolve ``[references]`` (after ``[render] reference``) into ``spec["references"]``:
     ``{material name: Material or None}`` for every material, in order: its entry in
@@ -341,9 +336,8 @@ def _references(spec, default, base_dir=None):
     def canonical(m):
         if m is None:
             return None
-        key = _spec_key(m)
         for other in pool:
-            if _spec_key(other) == key:
+            if other.key == m.key:
                 return other
         pool.append(m)
         return m

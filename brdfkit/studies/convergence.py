@@ -166,10 +166,6 @@ def pareto(points):
     return front
 
 
-def _finite(x):
-    return x is not None and isinstance(x, (int, float)) and math.isfinite(x)
-
-
 def group_points(series, group):
     """The (seconds, relMSE against the group's reference) points of a group
     (``{"reference", "series": [index], ...}``): ``[(seconds, relmse, series, point)]``;
@@ -180,10 +176,10 @@ def group_points(series, group):
         s = series[i]
         errs = s["relmse"] if s["material"] == ref else (s.get("total_relmse") or [])
         sps = s.get("seconds_per_spp")
-        if not _finite(sps):
+        if not cost.finite_number(sps):
             continue
         for j, (n, e) in enumerate(zip(s["spp"], errs)):
-            if _finite(e) and e > 0:
+            if cost.finite_number(e) and e > 0:
                 pts.append((n * sps, e, i, j))
     return pts
 
@@ -474,7 +470,7 @@ def _series(c, m, index, conv):
         if rc is not None:
             c_ref = cost.noise_constant(rows["spp"], vs_ref)
             rec["total_relmse"] = total
-            rec["noise_constant_vs_reference"] = c_ref if _finite(c_ref) else None
+            rec["noise_constant_vs_reference"] = c_ref if cost.finite_number(c_ref) else None
         if not slope(rows["spp"], rows["relmse"]) < SLOPE_LIMIT:
             rec["_timing"] = None               # never reaches a target: not timed
         elif strategy == own["strategy"] and \
@@ -495,11 +491,11 @@ def _finish(c, rec, t):
     noise_c = cost.noise_constant(rec["spp"], rec["relmse"])
     c_err = cost.noise_constant_error(rec["spp"], rec["relmse"])
     sps = t["seconds_per_spp"] if t else None
-    converges = bool(t and sl < SLOPE_LIMIT and _finite(noise_c) and noise_c > 0)
+    converges = bool(t and sl < SLOPE_LIMIT and cost.finite_number(noise_c) and noise_c > 0)
     tte = cost.time_to_error(noise_c, c.target, sps) if converges else None
     rec.update({
-        "slope": sl, "noise_constant": noise_c if _finite(noise_c) else None,
-        "noise_constant_error": c_err if _finite(c_err) else None,
+        "slope": sl, "noise_constant": noise_c if cost.finite_number(noise_c) else None,
+        "noise_constant_error": c_err if cost.finite_number(c_err) else None,
         "converges": converges, "seconds_per_spp": sps,
         "seconds_per_spp_spread": t["spread"] if t else None,
         "timing": {"spp": t["spp"], "seconds": t["seconds"], "repeats": t["repeats"]}
@@ -542,7 +538,7 @@ def _groups(c, measured, series):
             if s["material"] == g["reference"]:
                 continue
             b, cr = s["bias_floor"], s["noise_constant_vs_reference"]
-            if b is None or not _finite(cr) or not s["converges"]:
+            if b is None or not cost.finite_number(cr) or not s["converges"]:
                 continue
             k = cr * s["seconds_per_spp"]
             s["k"] = k
@@ -633,10 +629,10 @@ def _panel(ax, data, g, colours):
         s = series[i]
         extra = [s.get("crossover_seconds"), s.get("crossover_seconds_max")]
         b = s.get("bias_floor") or {}
-        if _finite(s.get("k")) and b.get("resolved") and b["relmse"] > 0:
+        if cost.finite_number(s.get("k")) and b.get("resolved") and b["relmse"] > 0:
             extra.append(3 * s["k"] / b["relmse"])          # noise a third of the floor
-        t_hi = max([t_hi] + [2 * t for t in extra if _finite(t) and t > 0])
-        t_lo = min([t_lo] + [t / 2 for t in extra[:2] if _finite(t) and t > 0])
+        t_hi = max([t_hi] + [2 * t for t in extra if cost.finite_number(t) and t > 0])
+        t_lo = min([t_lo] + [t / 2 for t in extra[:2] if cost.finite_number(t) and t > 0])
     t_hi = min(t_hi, max(ts) * 1e4)
     tt = np.geomspace(t_lo, t_hi, 100)
     es = [p[1] for p in pts] + [target]
@@ -658,7 +654,7 @@ def _panel(ax, data, g, colours):
             ax.plot([p[0] for p in mine], [p[1] for p in mine], ls="none", marker=mk, ms=6,
                     color=col, mfc=col if exact else "white", mew=1.3, label=label, zorder=3)
         cr = s.get("noise_constant") if exact else s.get("noise_constant_vs_reference")
-        if s.get("converges") and _finite(cr):
+        if s.get("converges") and cost.finite_number(cr):
             k = cr * s["seconds_per_spp"]
             bias = 0.0 if exact else b.get("relmse", 0.0)
             model = cost.error_at_time(tt, bias, k)
@@ -667,9 +663,9 @@ def _panel(ax, data, g, colours):
             if bias > 0:
                 ax.axhline(bias, color=col, lw=0.8, ls=(0, (2, 3)), alpha=0.7, zorder=1)
         t, t_max = s.get("crossover_seconds"), s.get("crossover_seconds_max")
-        if _finite(t) and g.get("k_exact") is not None:
+        if cost.finite_number(t) and g.get("k_exact") is not None:
             who = f"{s['material']} / {s['strategy']}"
-            bound = f" (t* ≤ {t_max:.2g} s)" if _finite(t_max) and t_max > t else ""
+            bound = f" (t* ≤ {t_max:.2g} s)" if cost.finite_number(t_max) and t_max > t else ""
             if t > 0:
                 e = g["k_exact"] / t
                 ax.axvline(t, color=col, lw=0.9, ls="--", alpha=0.8, zorder=1)
@@ -686,7 +682,7 @@ def _panel(ax, data, g, colours):
                label=f"target relMSE {target:g}")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    es = [e for e in es if _finite(e) and e > 0]
+    es = [e for e in es if cost.finite_number(e) and e > 0]
     _log_axes(ax, t_lo, t_hi, "x")
     _log_axes(ax, min(es) / 1.5, max(es) * 1.5, "y")
     ax.grid(True, which="major", lw=0.4, alpha=0.5)
@@ -724,15 +720,15 @@ def _time_chart(data, colours, out, rel):
         y = n - 1 - row
         col, mk = colours[i], MARKERS.get(s["strategy"], "o")
         tte, tv = s.get("time_to_error"), s.get("time_to_target_vs_reference")
-        if _finite(tte):
+        if cost.finite_number(tte):
             err = s.get("time_to_error_spread") or 0.0
             ax.errorbar([tte], [y], xerr=[[min(err, tte * 0.99)], [err]], marker=mk, ms=7,
                         color=col, ls="none", capsize=3, zorder=3)
             vals.append(tte)
-        if _finite(tv):
+        if cost.finite_number(tv):
             ax.plot([tv], [y], marker=mk, ms=8, mfc="white", mec=col, mew=1.5, ls="none",
                     zorder=3)
-            if _finite(tte):
+            if cost.finite_number(tte):
                 ax.plot([tte, tv], [y, y], color=col, lw=0.8, alpha=0.6, zorder=2)
             vals.append(tv)
     lo, hi = (min(vals), max(vals)) if vals else (1e-3, 1.0)
@@ -742,7 +738,7 @@ def _time_chart(data, colours, out, rel):
         s = series[i]
         y = n - 1 - row
         note = []
-        if not _finite(s.get("time_to_error")):
+        if not cost.finite_number(s.get("time_to_error")):
             note.append(f"no 1/spp convergence (slope {s['slope']:.2f})")
         b = s.get("bias_floor")
         if b and b["relmse"] >= data["target"]:
@@ -802,7 +798,7 @@ def figures(data, out, prefix="convergence"):
 def summary(data):
     """Lines for the terminal."""
     def g(x, fmt=".3g"):
-        return format(x, fmt) if _finite(x) else "-"
+        return format(x, fmt) if cost.finite_number(x) else "-"
     lines = [f"{'material':<22}{'strategy':<9}{'slope':>6}{'s/spp':>10}{'t(target)':>11}"
              f"{'reference':>16}{'floor':>9}{'ΔE':>6}{'t*':>9}"]
     for s in data["series"]:

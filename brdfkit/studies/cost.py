@@ -47,6 +47,11 @@ MIN_SECONDS = 0.25
 DEFAULT_TARGET = 1e-3
 
 
+def finite_number(x):
+    """Whether ``x`` is a finite int or float (None, NaN, inf and non-numbers are not)."""
+    return x is not None and isinstance(x, (int, float)) and math.isfinite(x)
+
+
 def round_spp(spp, res):
     """``spp`` rounded up so that a render at ``res`` x ``res`` runs in large passes:
     unchanged up to one pass (:data:`~brdfkit.render.PASS_SAMPLES` samples), else a
@@ -95,37 +100,54 @@ def seconds_per_spp(scene, material, res=64, integrator=None, min_seconds=MIN_SE
 
 def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
     """:func:`seconds_per_spp` of several renders (``jobs``: dicts of ``scene``,
-    ``material``, ``res``, ``integrator``, ``seed`` and optionally ``estimate``),
-    interleaved: round k renders the k-th repeat of every job, so that a change of the
-    machine's load during the measurement falls on every job alike instead of on
-    one.  Returns one timing dict per job, or the exception its renders raised."""
+    ``material``, ``res``, ``integrator``, ``seed`` and optionally ``estimate``, seconds
+    per spp from some earlier render), interleaved: round k renders the k-th repeat of
+    every job, so that a change of the machine's load during the measurement falls on
+    every job alike instead of on one.
+
+    A job without an estimate gets one from a warm-up render of ``start_spp``.  In the
+    first round each job's spp aims at 1.3 x ``min_seconds`` from its estimate times the
+    median ratio measured / estimated of the jobs timed before it (short renders
+    overstate the cost per spp); a first render that falls short of ``min_seconds`` is
+    not kept and sets the spp again (at most 4 tries).  A job whose median then still
+    falls short is measured again, round and all, at more spp (at most 4 rounds).
+    Returns one timing dict (:func:`timing`) per job, or the exception its renders
+    raised."""
     out = [None] * len(jobs)
     per = {}
     for i, j in enumerate(jobs):
         est = j.get("estimate")
         if est is None or not est > 0:
             try:
-                first = render(j["scene"], j["material"], spp=start_spp, res=j["res"],
-                               seed=j["seed"], progress=False, integrator=j["integrator"])
+                first = _render(j, start_spp, j["seed"])
             except Exception as exc:
                 out[i] = exc
                 continue
             est = max(first.seconds, 1e-6) / start_spp
         per[i] = est
-    todo = list(per)
-    for _ in range(4):                  # until a render takes min_seconds (or MAX_SPP)
-        spp = {i: round_spp(max(start_spp, math.ceil(1.3 * min_seconds / per[i])),
-                            jobs[i]["res"]) for i in todo}
+
+    def spp_for(i, per_spp):
+        return round_spp(max(start_spp, math.ceil(1.3 * min_seconds / max(per_spp, 1e-9))),
+                         jobs[i]["res"])
+
+    todo, ratios = list(per), []
+    for _ in range(4):                  # until the median takes min_seconds (or MAX_SPP)
+        spp = {i: spp_for(i, per[i] * (statistics.median(ratios) if ratios else 1.0))
+               for i in todo}
         runs = {i: [] for i in todo}
         for k in range(repeats):
             for i in todo:
                 if out[i] is not None:
                     continue
-                j = jobs[i]
                 try:
-                    runs[i].append(render(j["scene"], j["material"], spp=spp[i],
-                                          res=j["res"], seed=j["seed"] + 1 + k,
-                                          progress=False, integrator=j["integrator"]))
+                    for attempt in range(4 if k == 0 else 1):
+                        r = _render(jobs[i], spp[i], jobs[i]["seed"] + 1 + k + 7 * attempt)
+                        if k > 0 or r.seconds >= min_seconds or spp[i] >= MAX_SPP:
+                            break
+                        spp[i] = spp_for(i, max(r.seconds, 1e-7) / spp[i])
+                    if k == 0:
+                        ratios.append(r.seconds / spp[i] / per[i])
+                    runs[i].append(r)
                 except Exception as exc:
                     out[i] = exc
         again = []
@@ -138,12 +160,17 @@ def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
             else:
                 per[i] = max(median, 1e-6) / spp[i]
                 again.append(i)
-        todo = again
+        todo, ratios = again, []
         if not todo:
             break
     for i in todo:
         out[i] = timing(runs[i])
     return out
+
+
+def _render(job, spp, seed):
+    return render(job["scene"], job["material"], spp=spp, res=job["res"], seed=seed,
+                  progress=False, integrator=job.get("integrator"))
 
 
 def noise_constant(spp, relmse):

@@ -78,10 +78,8 @@ cell's ``"scene"``, ``"reference"``, ``"recommended"`` and ``"candidates"``.
 """
 
 import dataclasses
-import json
 import math
 import os
-import statistics
 import traceback
 from typing import Tuple
 
@@ -286,47 +284,14 @@ def converged(scene, material, spp, res, seeds):
 def time_code_paths(scene, chosen, res, repeats, min_seconds, seed):
     """Seconds per spp in ``scene`` of each code path in ``chosen`` (``{path:
     (material, estimate)}``, ``estimate`` the short converged renders' seconds per spp):
-    ``repeats`` renders of at least ``min_seconds`` each, **interleaved** (path 1, 2,
-    ..., then again), so that a shared machine's changing load falls on every path
-    alike and shows in the spread.  A path's spp is set from its estimate, corrected by
-    the ratio measured/estimated of the paths timed before it; a first render that falls
-    short sets it again and is not kept.  The spp is rounded by
-    :func:`~brdfkit.studies.cost.round_spp`, so that :func:`~brdfkit.render.render` runs
-    a few large passes, not one per sample.
+    :func:`brdfkit.studies.cost.seconds_per_spp_many`, ``repeats`` renders of at least
+    ``min_seconds`` each, **interleaved** across the paths, so that a shared machine's
+    changing load falls on every path alike and shows in the spread.
     Returns ``{path: {"seconds_per_spp", "spread", "spp", "seconds"} or an exception}``."""
-    def spp_for(per, factor=1.3):
-        return cost.round_spp(min(MAX_SPP, math.ceil(factor * min_seconds / per)), res)
-    spp, times, out, ratios = {}, {p: [] for p in chosen}, {}, []
-    for rep in range(repeats):
-        for path, (material, estimate) in chosen.items():
-            if path in out:
-                continue
-            try:
-                if rep == 0:
-                    ratio = statistics.median(ratios) if ratios else 1 / 1.3
-                    spp[path] = spp_for(max(estimate * ratio, 1e-7))
-                attempt = 0
-                while True:
-                    r = render(scene, material, spp=spp[path], res=res,
-                               seed=seed + 101 + 7 * rep + attempt, progress=False)
-                    attempt += 1
-                    if rep > 0 or r.seconds >= min_seconds or spp[path] >= MAX_SPP or \
-                            attempt == 4:
-                        break
-                    spp[path] = spp_for(max(r.seconds, 1e-7) / spp[path])
-                if rep == 0:
-                    ratios.append(r.seconds / spp[path] / max(estimate, 1e-12))
-                times[path].append(r.seconds)
-            except Exception as exc:
-                out[path] = exc
-    for path, ts in times.items():
-        if path in out:
-            continue
-        sps = [t / spp[path] for t in ts]
-        out[path] = {"seconds_per_spp": statistics.median(sps),
-                     "spread": (max(sps) - min(sps)) / 2 if len(sps) > 1 else None,
-                     "spp": spp[path], "seconds": ts}
-    return out
+    paths = list(chosen)
+    jobs = [{"scene": scene, "material": chosen[p][0], "res": res, "integrator": None,
+             "seed": seed + 101, "estimate": chosen[p][1]} for p in paths]
+    return dict(zip(paths, cost.seconds_per_spp_many(jobs, min_seconds, repeats)))
 
 
 # -- the study -----------------------------------------------------------------------
@@ -394,7 +359,7 @@ def _error_record(material, scene, exc):
 def _pick(rows, tolerance):
     """The cheapest row within ``tolerance``, ties (within the larger cost spread) to
     the first (simplest); None if no row qualifies."""
-    ok = [r for r in rows if r["error"] <= tolerance and _finite(r["seconds"])]
+    ok = [r for r in rows if r["error"] <= tolerance and cost.finite_number(r["seconds"])]
     if not ok:
         return None
     cheapest = min(ok, key=lambda r: r["seconds"])
@@ -407,22 +372,18 @@ def _pick(rows, tolerance):
     return tied[0]                      # rows keep the candidate order: simplest first
 
 
-def _finite(x):
-    return x is not None and math.isfinite(x)
-
-
 def _cost(row, timing, target):
     """Fill ``row``'s cost from its noise constant and its code path's ``timing``: the
     time to error at ``target`` (at least one spp: a noiseless image, c = 0, needs one)
     and its spread."""
     sps, c, se = timing["seconds_per_spp"], row["noise_constant"], row["noise_constant_se"]
-    if not _finite(c):
+    if not cost.finite_number(c):
         c = 0.0 if row["noise_relmse"] == 0 else float("nan")
     seconds = cost.time_to_error(max(c, target), target, sps)
-    rel = (timing["spread"] / sps if sps > 0 and _finite(timing["spread"]) else 0.0) + \
-        (se / c if c > 0 and _finite(se) else 0.0)
-    row.update(seconds=seconds if _finite(seconds) else None,
-               seconds_spread=seconds * rel if _finite(seconds) else None,
+    rel = (timing["spread"] / sps if sps > 0 and cost.finite_number(timing["spread"]) else 0.0) + \
+        (se / c if c > 0 and cost.finite_number(se) else 0.0)
+    row.update(seconds=seconds if cost.finite_number(seconds) else None,
+               seconds_spread=seconds * rel if cost.finite_number(seconds) else None,
                seconds_per_spp=sps, seconds_per_spp_spread=timing["spread"],
                timing_spp=timing["spp"])
 
@@ -450,7 +411,7 @@ def run(config):
                 continue
             rows = []
             for material, same_as, exact in kept:
-                key = json.dumps(material.spec, sort_keys=True, default=str)
+                key = material.key
                 try:
                     if key not in shots:
                         shots[key] = converged(scene, material, spp, res,
