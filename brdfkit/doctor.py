@@ -30,9 +30,10 @@ def diagnose():
     except EnvironmentProblem as exc:
         facts["libllvm"] = None
         facts["libllvm_problem"] = str(exc)
+    # Every library found, each with its probe verdict (cached per file).
     facts["libllvm_candidates"] = [
-        {"path": p, "version": v, "usable": libllvm.why_unusable(v) is None,
-         "why_not": libllvm.why_unusable(v)} for p, v in libllvm.candidates()]
+        {"path": v["path"], "version": v["version"], "usable": v["ok"], "why_not": v["reason"],
+         "probed": v["probed"]} for v in libllvm.verdicts()]
     facts["env_DRJIT_LIBLLVM_PATH"] = os.environ.get(libllvm.ENV_VAR)
     facts["variants_working"] = working_variants(SUPPORTED_VARIANTS)
     facts["cuda_available"] = any(v.startswith("cuda_") for v in facts["variants_working"])
@@ -43,12 +44,17 @@ def format_report(facts):
     v = facts["versions"]
     lines = ["brdfkit doctor", ""]
     lines += [f"  {k:<16}{v[k]}" for k in v]
-    lines += ["", f"  libLLVM in use   {facts['libllvm'] or 'none usable'}"]
+    lines += ["", f"  libLLVM in use   {facts['libllvm'] or 'none usable'}"
+              + (f"  (from {libllvm.ENV_VAR})" if facts["env_DRJIT_LIBLLVM_PATH"] else "")]
     if facts.get("libllvm_problem"):
         lines.append(f"    {facts['libllvm_problem']}")
     for c in facts["libllvm_candidates"]:
-        state = "usable" if c["usable"] else f"skipped: {c['why_not']}"
-        lines.append(f"    found {c['path']} ({state})")
+        if c["usable"]:
+            state = "passes the probe"
+        else:
+            state = f"{'fails the probe' if c['probed'] else 'not probed'}: {c['why_not']}"
+        mark = "*" if c["path"] == facts["libllvm"] else " "
+        lines.append(f"  {mark} found {c['path']} ({state})")
     lines += ["", f"  variants working {', '.join(facts['variants_working']) or 'none'}",
               f"  CUDA available   {'yes' if facts['cuda_available'] else 'no'}",
               f"  CPU              {facts['cpu']}",
