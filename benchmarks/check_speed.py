@@ -9,10 +9,16 @@ against a bare vectorised ``eval`` loop measured in the same run.
 * bare loop: ``bsdf.eval`` on 2^20 random direction pairs already in Dr.Jit arrays,
   evaluated and read back to numpy, median of 7.
 
-Targets: a whole check under 2 s per reflection-only material on a 2-core
-machine (a BSDF with transmission is validated from both sides over the whole
-sphere, about twice the work: its figures are printed without a target); the
-validator's evaluation rate within 2x of the bare loop.  The rate compared is the one inside the check's
+* ``mitsuba.chi2`` side by side: Mitsuba's own chi-square test (its
+  ``BSDFAdapter`` and ``SphericalDomain``, 10^6 samples) at the three incidence
+  angles of our sampling check (0, 45, 80 degrees), for the same BSDF, median of
+  ``--runs``; printed with the ratio whole check / chi2 (our check tests four laws,
+  chi2 one: the shape of ``sample`` against ``pdf``).
+
+Targets: a whole four-law check of a reflection-only material within 0.5 s on a
+2-core machine and about 3x ``mitsuba.chi2``'s three-angle run (a BSDF with
+transmission is validated from both sides over the whole sphere, about twice the
+work: target 1 s); the validator's evaluation rate within 2x of the bare loop.  The rate compared is the one inside the check's
 BSDF calls (how fast the check evaluates); the rate over the whole check's wall
 time is printed too, and is lower by the check's own work (chi-square histograms
 and pdf tabulation, domain maps, reductions).
@@ -55,6 +61,33 @@ DEFAULT_MATERIALS = ["phong-normalized", "ggx-0.1", "beckmann-0.1", "roughplasti
                      "roughdielectric"]
 
 
+def mitsuba_chi2_seconds(spec, runs, angles=(0.0, 45.0, 80.0)):
+    """Median wall time of ``mitsuba.chi2``'s test at ``angles`` for a plugin dict
+    (None when the BSDF cannot be given as a dict, e.g. an XML file)."""
+    from mitsuba.chi2 import BSDFAdapter, ChiSquareTest, SphericalDomain
+    import contextlib
+    import io
+    if not isinstance(spec, dict):
+        return None
+
+    def once():
+        for th in angles:
+            t = np.radians(th)
+            sample, pdf = BSDFAdapter(spec["type"], spec, wi=[float(np.sin(t)), 0.0,
+                                                              float(np.cos(t))])
+            test = ChiSquareTest(domain=SphericalDomain(), sample_func=sample,
+                                 pdf_func=pdf, sample_dim=3)
+            with contextlib.redirect_stdout(io.StringIO()):
+                test.run()
+    once()                                       # warm the kernel cache
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        once()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("materials", nargs="*", default=DEFAULT_MATERIALS)
@@ -87,9 +120,13 @@ def measure(name, args):
     wall, rw, rq = (statistics.median(x) for x in (walls, rates_wall, rates_query))
     print(f"material {name}, variant {args.variant}, {args.runs} runs (median), "
           f"verdict={rec['verdict']}")
-    target = "no target: transmissive, both sides" if transmissive else \
-        f"target < 2 s: {'met' if wall < 2 else 'MISSED'}"
+    budget = 1.0 if transmissive else 0.5
+    target = f"target <= {budget:g} s: {'met' if wall <= budget else 'MISSED'}"
     print(f"  whole check            {wall:6.2f} s   ({target})")
+    chi2 = mitsuba_chi2_seconds(mat.spec, args.runs)
+    if chi2:
+        print(f"  mitsuba.chi2, 3 angles {chi2:6.2f} s   (one law; whole check / chi2 = "
+              f"{wall / chi2:.1f}, target about 3)")
     print(f"  queries per check      {query.STATS['queries'] / 1e6:6.1f} M")
     print(f"  rate over the check    {rw / 1e6:6.2f} M/s")
     print(f"  rate inside queries    {rq / 1e6:6.2f} M/s")

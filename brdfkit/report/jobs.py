@@ -2,7 +2,7 @@
 
 A job is a plain dict (so that it pickles to any executor)::
 
-    {"kind": "check" | "profile" | "reference" | "render" | "study",
+    {"kind": "check" | "profile" | "reference" | "render" | "part" | "study",
      "label": "energy of lambert (seed 0)", "params": {...}, "deps": [hash, ...],
      "hash": sha256 of kind, params, the dependencies' hashes and brdfkit's version}
 
@@ -33,7 +33,7 @@ import traceback
 from .. import __version__
 from ..io import MANIFEST, make_public_dir, verify_manifest, warn, write_manifest
 
-KINDS = ("check", "profile", "reference", "render", "study")
+KINDS = ("check", "profile", "reference", "render", "part", "study")
 
 
 def job_hash(kind, params, deps=()):
@@ -143,8 +143,26 @@ def plan(spec):
         if "scenes" in module(study).Config.__dataclass_fields__ and "scenes" not in settings:
             params["scenes"] = list(spec["scenes"])
         params["scene_texts"] = _study_scene_texts(module(study), params, spec)
-        jobs.append(job_("study", f"study {study}", params))
+        # A study that splits into parts (``parts``/``run_part``/``merge``) runs each part
+        # as its own job, in parallel; the study job merges them and draws the figures.
+        deps = []
+        if hasattr(module(study), "parts"):
+            for part in module(study).parts(_study_config(params, spec["materials"])):
+                job = job_("part", f"study {study}: {part['label']}", {**params, "part": part})
+                jobs.append(job)
+                deps.append(job["hash"])
+        jobs.append(job_("study", f"study {study}", params, deps))
     return jobs
+
+
+def _study_config(params, materials=None):
+    """The configuration a study job (or one of its parts) runs."""
+    from ..studies import module
+    from ..materials import Material
+    mats = materials if materials is not None else \
+        [Material(m["name"], m["spec"]) for m in params["materials"]]
+    return module(params["study"]).Config.from_settings(
+        _study_settings(params), mats, params["seed"], prefix=f"studies.{params['study']}")
 
 
 def result_path(out, job_hash_):
@@ -342,16 +360,27 @@ def _reference_name(out, job):
         return "reference"
 
 
+def _run_part(job, tmp, out):
+    from ..studies import module
+    p = job["params"]
+    return module(p["study"]).run_part(_study_config(p), p["part"]), {}
+
+
 def _run_study(job, tmp, out):
     from ..studies import module
     p = job["params"]
     mod = module(p["study"])
-    mats = [_material(m) for m in p["materials"]]
-    cfg = mod.Config.from_settings(_study_settings(p), mats, p["seed"],
-                                   prefix=f"studies.{p['study']}")
-    data = mod.run(cfg)
+    cfg = _study_config(p)
+    if job["deps"]:                    # the study's parts, run as jobs of their own
+        parts = []
+        for dep in job["deps"]:
+            with open(result_path(out, dep), encoding="utf-8") as f:
+                parts.append(json.load(f)["data"])
+        data = mod.merge(cfg, parts)
+    else:
+        data = mod.run(cfg)
     return data, mod.figures(data, tmp)
 
 
 RUNNERS = {"check": _run_check, "profile": _run_profile, "reference": _run_reference,
-           "render": _run_render, "study": _run_study}
+           "render": _run_render, "part": _run_part, "study": _run_study}

@@ -23,7 +23,10 @@ Every study module has the same small interface:
 * ``figures(data, out)``: its plots, written into ``out``; returns ``{name: relative
   path}``;
 * ``summary(data)``: lines for the terminal;
-* ``failures(data)`` (``fit`` only): what the study found failed, one line each.
+* ``failures(data)`` (``fit`` only): what the study found failed, one line each;
+* optionally ``parts(config)``, ``run_part(config, part)`` and ``merge(config,
+  results)`` (``stability``): the study in independent parts, which a report runs as
+  parallel jobs (``run`` is then ``merge`` of every ``run_part``).
 
 The command line (``brdfkit study NAME``) builds a ``Config`` from its arguments;
 a report job builds it with ``from_settings``.  A study's HTML section belongs to the

@@ -205,74 +205,99 @@ class Config(StudyConfig):
         check_int(p, "seed", self.seed, 0)
 
 
+def parts(config):
+    """The sweep in independent parts, one per (variant, model), each a JSON-able dict:
+    the report runs them as parallel jobs (:func:`run_part`) and :func:`merge` joins
+    them; :func:`run` does both in one process.  The seeds and significance are those
+    of the whole sweep: the merged result does not depend on how it was split."""
+    c = config.check()
+    names = list(c.models or MODELS)
+    sweeps = [(names, c.exponents, c.roughness, c.angles, c.variants, c.seed)]
+    if c.plugin_variants:
+        sweeps.append(([m for m in names if not models.sweeps()[m][0].builtin],
+                       c.exponents[::2], c.roughness[::2], c.angles[::2], c.plugin_variants,
+                       c.seed + 1))
+    out = []
+    for which, (names_, exponents, roughness, angles, variants, seed) in enumerate(sweeps):
+        grid = {"exponent": [float(v) for v in exponents],
+                "alpha": [float(v) for v in roughness]}
+        count = sum(len(grid[MODELS[m][0]]) for m in names_) * len(angles) * len(variants)
+        alpha = sidak(c.significance, 4 * count)   # energy, chi-square and mass, every point
+        gen = query.rng(seed)
+        for variant in variants:
+            for name in names_:
+                out.append({"label": f"{name} ({variant})", "index": len(out),
+                            "sweep": which, "variant": variant, "model": name,
+                            "values": grid[MODELS[name][0]],
+                            "angles": [float(a) for a in angles],
+                            "seed": int(gen.integers(1 << 30)), "alpha": alpha,
+                            "samples": c.samples, "chi2_samples": c.chi2_samples,
+                            "chi2_res": c.chi2_res})
+    return out
+
+
 def run(config):
     """The sweep (a :class:`Config`); returns ``{"points": [...], "models": [...], ...}``."""
+    return merge(config, [run_part(config, p) for p in parts(config)])
+
+
+def merge(config, results):
+    """The sweep's data from the results of every one of its :func:`parts`."""
     c = config.check()
-    data = _sweep(list(c.models or MODELS), c.exponents, c.roughness, c.angles, c.variants,
-                  c.samples, c.chi2_samples, c.chi2_res, c.seed, c.significance)
-    if c.plugin_variants:
-        sub = _sweep([m for m in (c.models or MODELS) if not models.sweeps()[m][0].builtin],
-                     c.exponents[::2], c.roughness[::2], c.angles[::2], c.plugin_variants,
-                     c.samples, c.chi2_samples, c.chi2_res, c.seed + 1, c.significance)
-        data["points"] += sub["points"]
-        data["variants"] += sub["variants"]
-        data["seconds"] += sub["seconds"]
-    return data
+    results = sorted(results, key=lambda r: r["index"])
+    main = [r for r in results if r["sweep"] == 0]
+    variants = list(dict.fromkeys(r["variant"] for r in main))
+    variants += [v for v in dict.fromkeys(r["variant"] for r in results if r["sweep"] == 1)]
+    return {"points": [p for r in results for p in r["points"]],
+            "models": list(c.models or MODELS), "angles": [float(a) for a in c.angles],
+            "variants": variants, "variance_limit": VARIANCE_LIMIT,
+            "significance_per_test": main[0]["alpha"] if main else None,
+            "samples": c.samples, "chi2_samples": c.chi2_samples,
+            "seconds": [{"variant": r["variant"], "model": r["model"],
+                         "seconds": r["seconds"]} for r in results]}
 
 
-def _sweep(models, exponents, roughness, angles, variants, samples, chi2_samples, chi2_res,
-           seed, significance):
-    """One sweep over ``variants``; returns ``{"points": [...], "models": [...], ...}``."""
+def run_part(config, part):
+    """One (variant, model) of the sweep (a dict from :func:`parts`): its points."""
     import time
 
     import mitsuba as mi
 
     from .. import set_variant
-    models = models or list(MODELS)
-    grid = {"exponent": [float(v) for v in exponents], "alpha": [float(v) for v in roughness]}
-    count = sum(len(grid[MODELS[m][0]]) for m in models) * len(angles) * len(variants)
-    alpha = sidak(significance, 4 * count)     # energy, chi-square and mass, at every point
     tol = dict(DEFAULT_TOLERANCES)
-    gen = query.rng(seed)
     before = mi.variant()
-    points, timings = [], []
-    angles = [float(a) for a in angles]
+    name, angles, values = part["model"], part["angles"], part["values"]
+    alpha, s = part["alpha"], part["seed"]
+    points = []
     try:
-        for variant in variants:
-            set_variant(variant)
-            for name in models:
-                t0 = time.perf_counter()
-                param, base = MODELS[name]
-                values = grid[param]
-                bsdfs = [mi.load_dict({**base, param: v}) for v in values]
-                s = int(gen.integers(1 << 30))
-                bad = non_finite_table(bsdfs, angles, s)
-                alb = energy.albedo_table(bsdfs, angles, samples=samples, seed=s,
-                                          **QUADRATURE)
-                rows, _, _, pdf_lobes = sampling.sampling_table(
-                    bsdfs, angles, samples=chi2_samples, res=chi2_res, seed=s,
-                    chi2_boxes=CHI2_BOXES, consistency_samples=1 << 13, **QUADRATURE)
-                both = [a + b for a, b in zip(alb["lobes"], pdf_lobes)]
-                m2, _, unreached, _ = energy.second_moment(bsdfs, angles, lobes=both, **MOMENT)
-                alb["second_moment"] = m2.reshape(len(bsdfs), len(angles))
-                alb["unreached"] = unreached.reshape(len(bsdfs), len(angles))
-                states = _classify(alb, rows, bad, alpha, tol)
-                for (i, j), (state, figs) in states.items():
-                    if state == "sampling":     # the screen's verdict, confirmed or not
-                        states[i, j] = (_confirm(bsdfs[i], angles[j], alpha, tol, s), figs)
-                for (i, j), (state, figs) in sorted(states.items()):
-                    points.append({"variant": variant, "model": name, "parameter": param,
-                                   "value": values[i], "theta_deg": angles[j],
-                                   "state": state, **figs})
-                timings.append({"variant": variant, "model": name,
-                                "seconds": time.perf_counter() - t0})
+        set_variant(part["variant"])
+        t0 = time.perf_counter()
+        param, base = MODELS[name]
+        bsdfs = [mi.load_dict({**base, param: v}) for v in values]
+        bad = non_finite_table(bsdfs, angles, s)
+        alb = energy.albedo_table(bsdfs, angles, samples=part["samples"], seed=s,
+                                  **QUADRATURE)
+        rows, _, _, pdf_lobes = sampling.sampling_table(
+            bsdfs, angles, samples=part["chi2_samples"], res=part["chi2_res"], seed=s,
+            chi2_boxes=CHI2_BOXES, consistency_samples=1 << 13, **QUADRATURE)
+        both = [a + b for a, b in zip(alb["lobes"], pdf_lobes)]
+        m2, _, unreached, _ = energy.second_moment(bsdfs, angles, lobes=both, **MOMENT)
+        alb["second_moment"] = m2.reshape(len(bsdfs), len(angles))
+        alb["unreached"] = unreached.reshape(len(bsdfs), len(angles))
+        states = _classify(alb, rows, bad, alpha, tol)
+        for (i, j), (state, figs) in states.items():
+            if state == "sampling":     # the screen's verdict, confirmed or not
+                states[i, j] = (_confirm(bsdfs[i], angles[j], alpha, tol, s), figs)
+        for (i, j), (state, figs) in sorted(states.items()):
+            points.append({"variant": part["variant"], "model": name, "parameter": param,
+                           "value": values[i], "theta_deg": angles[j], "state": state,
+                           **figs})
+        seconds = time.perf_counter() - t0
     finally:
         if before:
             set_variant(before)
-    return {"points": points, "models": models, "angles": angles,
-            "variants": list(variants), "variance_limit": VARIANCE_LIMIT,
-            "significance_per_test": alpha, "samples": samples,
-            "chi2_samples": chi2_samples, "seconds": timings}
+    return {"index": part["index"], "sweep": part["sweep"], "variant": part["variant"],
+            "model": name, "alpha": alpha, "points": points, "seconds": seconds}
 
 
 def state_grid(points):
