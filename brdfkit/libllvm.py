@@ -29,6 +29,7 @@ backend starts.  ``python -m brdfkit.libllvm`` prints one line per candidate
 and exits 1 when none passes (``scripts/setup.sh`` installs ``libllvm19`` then).
 """
 
+import functools
 import glob
 import json
 import os
@@ -164,6 +165,7 @@ def search_dirs():
 
 # --- the probe ------------------------------------------------------------------
 
+@functools.lru_cache(maxsize=None)
 def _drjit_version():
     try:
         import importlib.metadata

@@ -76,7 +76,8 @@ def non_finite_table(bsdfs, angles, seed, n=4096):
     regions = len(bsdfs) * len(angles)
     idx = dr.arange(mi.UInt32, regions * n)
     region = idx // n
-    theta = dr.gather(mi.Float, mi.Float(np.radians(angles)), region % len(angles))
+    theta = dr.gather(mi.Float, query.to_jit(mi.Float, np.radians(angles)),
+                      region % len(angles))
     wi = query.spherical_jit(theta, mi.Float(0.0))
     u = query.uniforms(regions * n, 5, seed, stream=11)
     wo = query.spherical_jit(dr.acos(u[0]), 2 * np.pi * u[1])

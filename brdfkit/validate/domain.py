@@ -17,6 +17,7 @@ them at once, in Dr.Jit.
 import numpy as np
 
 from .peaks import frame
+from .query import to_jit
 
 TARGET_Q = 0.15
 MIN_STRETCH = 1.5
@@ -61,8 +62,9 @@ class Domains:
         """The 9 axis entries and k of domain ``r`` per lane (mi.Float64 each)."""
         import drjit as dr
         import mitsuba as mi
-        r = r if isinstance(r, mi.UInt32) else mi.UInt32(np.asarray(r, np.uint32))
-        return [dr.gather(mi.Float64, mi.Float64(self.table[:, j]), r) for j in range(10)]
+        r = r if isinstance(r, mi.UInt32) else to_jit(mi.UInt32, r)
+        return [dr.gather(mi.Float64, to_jit(mi.Float64, self.table[:, j]), r)
+                for j in range(10)]
 
     def forward_jit(self, p, r):
         """(directions mi.Vector3f, Jacobians d(omega)/(d phi ds) mi.Float64) of
@@ -70,7 +72,7 @@ class Domains:
         import drjit as dr
         import mitsuba as mi
         col = self._columns(r)
-        x, y = mi.Float64(p[:, 0]), mi.Float64(p[:, 1])
+        x, y = to_jit(mi.Float64, p[:, 0]), to_jit(mi.Float64, p[:, 1])
         q = dr.clip((1 - y) * 0.5, 0.0, 1.0)
         d = 2 * dr.power(q, col[9])
         sin_t = dr.safe_sqrt(d * (2 - d))

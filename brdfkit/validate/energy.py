@@ -110,7 +110,7 @@ def monte_carlo(bsdfs, angles, samples, seed, mode=MODE, counter=None, shares=No
     n_r = n_a * len(bsdfs)
     idx = dr.arange(mi.UInt32, n_r * samples)
     region = idx // samples
-    theta = dr.gather(mi.Float, mi.Float(np.radians(angles)), region % n_a)
+    theta = dr.gather(mi.Float, query.to_jit(mi.Float, np.radians(angles)), region % n_a)
     wi = query.spherical_jit(theta, mi.Float(0.0))
     u1, u2x, u2y = query.uniforms(n_r * samples, 3, seed, stream=1)
     _, weight = query.sample_jit(query.select(bsdfs, region // n_a), wi, u1,

@@ -53,12 +53,37 @@ def require_jit():
             f"the active variant is {mi.variant()!r}")
 
 
+_ALIGN = 64
+_DTYPES = {dr.VarType.Float32: np.float32, dr.VarType.Float64: np.float64,
+           dr.VarType.UInt32: np.uint32, dr.VarType.Int32: np.int32}
+
+
+def to_jit(cls, x):
+    """A flat Dr.Jit array of type ``cls`` (mi.Float, mi.Float64, mi.UInt32, ...) holding
+    a fresh 64-byte-aligned copy of the numpy data ``x``.
+
+    Every numpy array goes into Dr.Jit through here.  Dr.Jit maps contiguous numpy
+    memory without copying it, and compiles each kernel for the alignment of the
+    memory it reads: arrays that numpy happened to allocate at other alignments make
+    the same kernel compile again (one variant per combination of aligned inputs, at
+    tens of milliseconds each), and a later write into a mapped numpy array would
+    change values Dr.Jit has not computed with yet.
+    """
+    dtype = _DTYPES[dr.type_v(cls)]
+    x = np.asarray(x, dtype).ravel()
+    buf = np.empty(x.size + _ALIGN // x.itemsize, dtype)
+    start = (-buf.ctypes.data % _ALIGN) // x.itemsize
+    out = buf[start:start + x.size]
+    out[...] = x
+    return cls(out)
+
+
 def directions(v):
     """An mi.Vector3f from an (N, 3) array (or an mi.Vector3f/Vector3d, converted)."""
     if isinstance(v, (mi.Vector3f, mi.Vector3d)):
         return mi.Vector3f(v)
     v = np.asarray(v, dtype=np.float32).reshape(-1, 3)
-    return mi.Vector3f(v[:, 0], v[:, 1], v[:, 2])
+    return mi.Vector3f(*(to_jit(mi.Float, v[:, c]) for c in range(3)))
 
 
 def interaction(wi):
@@ -112,6 +137,15 @@ def eval_pdf_jit(bsdf, wi, wo, mode="radiance"):
     return value, pdf
 
 
+def pdf_jit(bsdf, wi, wo, mode="radiance"):
+    """``pdf`` alone (Dr.Jit), for integrals of the density that need no ``eval``."""
+    si, wo = interaction(wi), directions(wo)
+    with timed(dr.width(wo)):
+        pdf = bsdf.pdf(context(mode), si, wo)
+        dr.eval(pdf)
+    return pdf
+
+
 def sample_jit(bsdf, wi, u1, u2, mode="radiance"):
     """``bsdf.sample`` for Dr.Jit inputs; returns (BSDFSample3f, weight)."""
     si = interaction(wi)
@@ -132,11 +166,17 @@ def eval_pdf(bsdf, wi, wo, mode="radiance"):
     return channels(value), np.array(pdf, dtype=np.float64)
 
 
+def pdf(bsdf, wi, wo, mode="radiance"):
+    """``pdf`` as an (N,) numpy array."""
+    return np.array(pdf_jit(bsdf, wi, wo, mode), dtype=np.float64)
+
+
 def sample(bsdf, wi, u1, u2, mode="radiance"):
     """Sample ``bsdf``: dict of numpy arrays wo (N, 3), pdf (N,), weight (C, N)."""
-    u1 = mi.Float(np.asarray(u1, dtype=np.float32))
+    u1 = to_jit(mi.Float, u1)
     u2 = np.asarray(u2, dtype=np.float32).reshape(-1, 2)
-    bs, weight = sample_jit(bsdf, wi, u1, mi.Point2f(u2[:, 0], u2[:, 1]), mode)
+    bs, weight = sample_jit(bsdf, wi, u1, mi.Point2f(to_jit(mi.Float, u2[:, 0]),
+                                                     to_jit(mi.Float, u2[:, 1])), mode)
     return {"wo": np.array(bs.wo, dtype=np.float64).T.reshape(-1, 3),
             "pdf": np.array(bs.pdf, dtype=np.float64).ravel(),
             "weight": channels(weight)}
@@ -182,5 +222,5 @@ def select(bsdfs, which):
     several parameter values) are then queried in one launch."""
     if len(bsdfs) == 1:
         return bsdfs[0]
-    which = which if isinstance(which, mi.UInt32) else mi.UInt32(np.asarray(which, np.uint32))
+    which = which if isinstance(which, mi.UInt32) else to_jit(mi.UInt32, which)
     return dr.gather(mi.BSDFPtr, mi.BSDFPtr(list(bsdfs)), which)

@@ -260,7 +260,10 @@ def reciprocity(bsdf, pairs=1_000_000, seed=0, batch=1 << 20, tolerance=None):
         u = query.uniforms(n, 4, seed, stream=200 + b)
         pi = [_same_side(_rotate(wi, PERTURBATION, u[k]), wi) for k in (0, 2)]
         po = [_same_side(_rotate(wo, PERTURBATION, u[k]), wo) for k in (1, 3)]
+        # once, rather than again inside each of the eight evaluations below
+        dr.eval(wi, wo, pi, po)
         a, r = brdf(bsdf, wi, wo), brdf(bsdf, wo, wi)
+        r0 = r                  # f_radiance(wo, wi), before any eta factor
         n1, n2 = brdf(bsdf, pi[0], po[0]), brdf(bsdf, pi[1], po[1])
         if crossing:            # f(wi, wo) eta_o^2 = f(wo, wi) eta_i^2 (radiance)
             so, si = _eta_squared(wo, eta), _eta_squared(wi, eta)
@@ -270,7 +273,6 @@ def reciprocity(bsdf, pairs=1_000_000, seed=0, batch=1 << 20, tolerance=None):
         main.add(wi, wo, a, r, *_compare(a, r, n1, n2, cos_min))
         # adjoint: f_importance(wi, wo) = f_radiance(wo, wi)
         ai = brdf(bsdf, wi, wo, "importance")
-        r0 = brdf(bsdf, wo, wi)
         m1, m2 = brdf(bsdf, po[0], pi[0]), brdf(bsdf, po[1], pi[1])
         adjoint.add(wi, wo, ai, r0, *_compare(r0, ai, m1, m2, cos_min))
     rms = (main.sum_sq / max(main.count, 1)) ** 0.5

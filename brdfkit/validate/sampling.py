@@ -75,8 +75,9 @@ def _lanes(bsdfs, wi, which, count):
     to query) as Dr.Jit values."""
     idx = dr.arange(mi.UInt32, len(wi) * count)
     region = idx // count
-    w = mi.Vector3f(*[dr.gather(mi.Float, mi.Float(wi[:, c]), region) for c in range(3)])
-    b = query.select(bsdfs, dr.gather(mi.UInt32, mi.UInt32(which.astype(np.uint32)), region))
+    w = mi.Vector3f(*[dr.gather(mi.Float, query.to_jit(mi.Float, wi[:, c]), region)
+                      for c in range(3)])
+    b = query.select(bsdfs, dr.gather(mi.UInt32, query.to_jit(mi.UInt32, which), region))
     return idx, region, w, b
 
 
@@ -124,7 +125,7 @@ def _pdf_func(bsdfs, wi, which, reflection_only, counter):
     without transmission (see the module docstring); non-finite values counted."""
     def pdf(own, wo):
         """``wo``: (M, 3) numpy or mi.Vector3f directions."""
-        _, p = query.eval_pdf(query.select(bsdfs, which[own]), wi[own], wo)
+        p = query.pdf(query.select(bsdfs, which[own]), wi[own], wo)
         bad = ~np.isfinite(p)
         counter[0] += int(bad.sum())
         p = np.where(bad, 0.0, p)
