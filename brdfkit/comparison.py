@@ -12,6 +12,8 @@ Output layout under ``out``::
 import os
 import re
 
+import numpy as np
+
 from . import metrics as _metrics
 from . import plots
 from .errors import ParameterError
@@ -47,9 +49,12 @@ def check_distinct_names(materials, param="materials"):
 
 def compare_to_reference(image, ref, label, folder):
     """Metrics of ``image`` against ``ref``; writes ``folder/difference.png``."""
-    fig, _ = plots.difference(image, ref, label)
+    de = None
+    if np.isfinite(image).all() and np.isfinite(ref).all():
+        de = _metrics.delta_e2000_map(image, ref)     # once, for the figure and the metrics
+    fig, _ = plots.difference(image, ref, label, err=de)
     plots.save(fig, os.path.join(folder, "difference.png"))
-    return _metrics.compare(image, ref)
+    return _metrics.compare(image, ref, delta_e_map=de)
 
 
 #: Names in a comparison folder that a material's folder must not take.

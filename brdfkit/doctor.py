@@ -8,7 +8,7 @@ from . import libllvm
 from .errors import EnvironmentProblem
 from .variant import SUPPORTED_VARIANTS, working_variants
 
-PACKAGES = ("brdfkit", "mitsuba", "drjit", "numpy", "matplotlib", "colour-science")
+PACKAGES = ("brdfkit", "mitsuba", "drjit", "numpy", "matplotlib", "scipy", "flip-evaluator")
 
 
 def versions():

@@ -9,8 +9,10 @@ Dispatched by name through :data:`METRICS`; :func:`compare` computes them all.
 ``rmse``
     sqrt(mean((x - r)^2)).
 ``delta_e2000_mean``, ``delta_e2000_p95``
-    CIEDE2000 colour difference per pixel (colour-science: linear sRGB -> XYZ
-    (D65) -> CIELAB), mean and 95th percentile.  Images are scaled together so
+    CIEDE2000 colour difference per pixel (linear sRGB -> XYZ (D65) -> CIELAB,
+    :func:`srgb_to_lab`, and Sharma et al.'s formulas, :func:`delta_e2000`; the tests
+    hold both to colour-science's and to Sharma's published pairs), mean and 95th
+    percentile.  Images are scaled together so
     that the reference's 99th-percentile luminance maps to Y = 1, an
     assumption about display exposure that every compared image shares.
 ``flip``
@@ -54,24 +56,79 @@ def rmse(test, ref):
     return float(np.sqrt(np.mean((test - ref) ** 2)))
 
 
+#: Linear sRGB to CIE XYZ (IEC 61966-2-1, D65), and the D65 white (CIE 1931 2 degree
+#: xy = 0.3127, 0.3290) that CIELAB is taken relative to: colour-science's
+#: ``sRGB_to_XYZ(..., apply_cctf_decoding=False)`` and ``XYZ_to_Lab`` defaults.
+SRGB_TO_XYZ = np.array([[0.4124, 0.3576, 0.1805],
+                        [0.2126, 0.7152, 0.0722],
+                        [0.0193, 0.1192, 0.9505]])
+D65 = np.array([0.3127 / 0.3290, 1.0, (1 - 0.3127 - 0.3290) / 0.3290])
+
+
+def srgb_to_lab(rgb):
+    """CIELAB (L in [0, 100]) of linear sRGB values (..., 3), D65 white.
+
+    >>> np.round(srgb_to_lab(np.array([1.0, 1.0, 1.0])), 2).tolist()  # the 4-digit matrix
+    [100.0, 0.01, 0.0]
+    """
+    xyz = np.asarray(rgb, np.float64) @ SRGB_TO_XYZ.T / D65
+    eps, kappa = 216 / 24389, 24389 / 27
+    f = np.where(xyz > eps, np.cbrt(np.maximum(xyz, eps)), (kappa * xyz + 16) / 116)
+    return np.stack([116 * f[..., 1] - 16, 500 * (f[..., 0] - f[..., 1]),
+                     200 * (f[..., 1] - f[..., 2])], -1)
+
+
+def delta_e2000(lab1, lab2):
+    """CIEDE2000 colour difference of CIELAB colours (..., 3), kL = kC = kH = 1
+    (Sharma, Wu & Dalal 2005, equations 1-23; their test pair 1):
+
+    >>> round(float(delta_e2000(np.array([50.0, 2.6772, -79.7751]),
+    ...                         np.array([50.0, 0.0, -82.7485]))), 4)
+    2.0425
+    """
+    L1, a1, b1 = np.moveaxis(np.asarray(lab1, np.float64), -1, 0)
+    L2, a2, b2 = np.moveaxis(np.asarray(lab2, np.float64), -1, 0)
+    c_bar = (np.hypot(a1, b1) + np.hypot(a2, b2)) / 2
+    g = 0.5 * (1 - np.sqrt(c_bar ** 7 / (c_bar ** 7 + 25.0 ** 7)))
+    a1p, a2p = (1 + g) * a1, (1 + g) * a2
+    c1p, c2p = np.hypot(a1p, b1), np.hypot(a2p, b2)
+    h1p = np.degrees(np.arctan2(b1, a1p)) % 360
+    h2p = np.degrees(np.arctan2(b2, a2p)) % 360
+    chroma = c1p * c2p
+    dh = h2p - h1p
+    dh = np.where(dh > 180, dh - 360, np.where(dh < -180, dh + 360, dh))
+    dh = np.where(chroma == 0, 0.0, dh)
+    dL, dC = L2 - L1, c2p - c1p
+    dH = 2 * np.sqrt(chroma) * np.sin(np.radians(dh) / 2)
+    l_bar, cp_bar = (L1 + L2) / 2, (c1p + c2p) / 2
+    h_sum = h1p + h2p
+    h_bar = np.where(np.abs(h1p - h2p) <= 180, h_sum / 2,
+                     np.where(h_sum < 360, (h_sum + 360) / 2, (h_sum - 360) / 2))
+    h_bar = np.where(chroma == 0, h_sum, h_bar)
+    t = (1 - 0.17 * np.cos(np.radians(h_bar - 30)) + 0.24 * np.cos(np.radians(2 * h_bar))
+         + 0.32 * np.cos(np.radians(3 * h_bar + 6)) - 0.20 * np.cos(np.radians(4 * h_bar - 63)))
+    d_theta = 30 * np.exp(-(((h_bar - 275) / 25) ** 2))
+    r_c = 2 * np.sqrt(cp_bar ** 7 / (cp_bar ** 7 + 25.0 ** 7))
+    s_l = 1 + 0.015 * (l_bar - 50) ** 2 / np.sqrt(20 + (l_bar - 50) ** 2)
+    s_c = 1 + 0.045 * cp_bar
+    s_h = 1 + 0.015 * cp_bar * t
+    r_t = -np.sin(np.radians(2 * d_theta)) * r_c
+    x, y, z = dL / s_l, dC / s_c, dH / s_h
+    return np.sqrt(np.maximum(x * x + y * y + z * z + r_t * y * z, 0.0))
+
+
 def _exposure(ref):
-    import colour
-    y = colour.sRGB_to_XYZ(np.clip(ref, 0, None), apply_cctf_decoding=False)[..., 1]
+    y = np.clip(ref, 0, None) @ SRGB_TO_XYZ[1]
     p = float(np.percentile(y, 99))
     return 1.0 / p if p > 0 else 1.0
 
 
 def delta_e2000_map(test, ref):
     """Per-pixel CIEDE2000 between two linear sRGB images (H, W)."""
-    import colour
     test, ref = _check(test, ref)
     k = _exposure(ref)
-
-    def lab(img):
-        xyz = colour.sRGB_to_XYZ(np.clip(img, 0, None) * k, apply_cctf_decoding=False)
-        return colour.XYZ_to_Lab(xyz)
-
-    return colour.delta_E(lab(test), lab(ref), method="CIE 2000")
+    return delta_e2000(srgb_to_lab(np.clip(test, 0, None) * k),
+                       srgb_to_lab(np.clip(ref, 0, None) * k))
 
 
 def delta_e2000_mean(test, ref):
@@ -96,6 +153,16 @@ METRICS = {"relmse": relmse, "rmse": rmse, "delta_e2000_mean": delta_e2000_mean,
            "delta_e2000_p95": delta_e2000_p95, "flip": flip}
 
 
-def compare(test, ref, metrics=tuple(METRICS)):
-    """``{metric name: value}`` for ``test`` against ``ref``."""
-    return {name: METRICS[name](test, ref) for name in metrics}
+def compare(test, ref, metrics=tuple(METRICS), delta_e_map=None):
+    """``{metric name: value}`` for ``test`` against ``ref``.  The CIEDE2000 map is
+    computed once for both of its statistics (or given, as ``delta_e_map``)."""
+    out = {}
+    for name in metrics:
+        if name in ("delta_e2000_mean", "delta_e2000_p95"):
+            if delta_e_map is None:
+                delta_e_map = delta_e2000_map(test, ref)
+            out[name] = float(np.mean(delta_e_map) if name.endswith("mean")
+                              else np.percentile(delta_e_map, 95))
+        else:
+            out[name] = METRICS[name](test, ref)
+    return out

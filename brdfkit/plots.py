@@ -93,18 +93,19 @@ def _image_cmap(name):
     return plt.get_cmap(name).with_extremes(bad=BAD_COLOUR)
 
 
-def difference(image, ref, label, metric="delta_e2000"):
+def difference(image, ref, label, metric="delta_e2000", err=None):
     """False-colour |difference| to the reference with a colour bar (non-finite
     pixels magenta, counted).
 
     ``metric`` is ``"delta_e2000"`` (per-pixel CIEDE2000) or ``"abs"`` (mean
-    absolute linear difference over channels).
+    absolute linear difference over channels); ``err``, the map already computed.
     """
     image, ref = np.asarray(image, float), np.asarray(ref, float)
     bad = ~(np.isfinite(image).all(axis=-1) & np.isfinite(ref).all(axis=-1))
     unit = "ΔE2000" if metric == "delta_e2000" else "|Δ| (linear)"
-    err = None
-    if metric == "delta_e2000":
+    if err is not None:
+        err = np.asarray(err, float)
+    elif metric == "delta_e2000":
         try:
             from .metrics import delta_e2000_map
             err = np.asarray(delta_e2000_map(np.where(bad[..., None], 0.0, image),

@@ -132,6 +132,7 @@ def test_sharp_lobe_albedo_falls_as_cos_squared_of_incidence(load, n):
 
 # -- the validator, as for phong -----------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("strategy", ["mixture", "cosine", "uniform"])
 @pytest.mark.parametrize("n", [1, 30, 1000, 1e4])
 @pytest.mark.parametrize("seed", SEEDS)

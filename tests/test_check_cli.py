@@ -3,12 +3,15 @@ makes it 1, --tolerance moves the line, a bad tolerance is exit 2."""
 
 import json
 
+import pytest
+
 from brdfkit.cli import main
 
 BECKMANN = '{"type": "roughconductor", "distribution": "beckmann", "alpha": 0.1, ' \
            '"material": "none"}'
 
 
+@pytest.mark.slow
 def test_a_warning_exits_0_and_strict_makes_it_1(tmp_path, capsys):
     out = tmp_path / "c.json"
     assert main(["check", "--json", str(out), BECKMANN]) == 0
@@ -22,6 +25,7 @@ def test_a_warning_exits_0_and_strict_makes_it_1(tmp_path, capsys):
     assert main(["check", "--strict", BECKMANN]) == 1
 
 
+@pytest.mark.slow
 def test_tolerance_moves_the_line_and_is_checked(capsys):
     assert main(["check", "--tolerance", "energy=0.001", "--tolerance", "sampling=0.001",
                  BECKMANN]) == 1

@@ -37,11 +37,13 @@ def test_check_passing_material_writes_the_documented_json(tmp_path, capsys):
     assert checks["finite"]["bad_count"] == 0
 
 
+@pytest.mark.slow
 def test_check_failing_material_exits_1(capsys):
     code, out, _ = run(["check", "phong-lighting"], capsys)
     assert code == 1 and "FAIL" in out
 
 
+@pytest.mark.slow
 def test_check_imports_a_plugin_authors_file(tmp_path, capsys):
     path = tmp_path / "r.json"
     code, out, _ = run(["check", "--import", BROKEN, '{"type": "broken_pdf"}',
@@ -51,6 +53,7 @@ def test_check_imports_a_plugin_authors_file(tmp_path, capsys):
     assert not checks["sampling"]["passed"] and checks["energy"]["passed"]
 
 
+@pytest.mark.slow
 def test_check_accepts_an_xml_bsdf_file(tmp_path, capsys):
     xml = tmp_path / "glossy.xml"
     xml.write_text('<bsdf version="3.0.0" type="phong"><float name="exponent" value="80"/>'
@@ -84,6 +87,7 @@ def test_bad_input_exits_2_with_a_message_and_writes_nothing(args, needle, tmp_p
     assert not path.exists()
 
 
+@pytest.mark.slow
 def test_doctor_reports_the_machine(capsys):
     code, out, _ = run(["doctor"], capsys)
     assert code == 0
@@ -107,6 +111,7 @@ def test_materials_and_scenes_list_their_entries(capsys):
     assert not any(line.split()[:1] == ["ambient"] for line in out.splitlines())  # in studio
 
 
+@pytest.mark.slow
 def test_render_writes_images_panel_and_metrics(tmp_path, capsys):
     out_dir = tmp_path / "r"
     code, out, _ = run(["render", "--scene", "spot", "--spp", "4", "--res", "16", "--out",

@@ -44,6 +44,7 @@ def by(conv):
     return {(s["material"], s["strategy"]): s for s in conv["series"]}
 
 
+@pytest.mark.slow
 def test_unbiased_strategies_converge_as_one_over_spp(conv):
     checked = 0
     for s in conv["series"]:
@@ -55,6 +56,7 @@ def test_unbiased_strategies_converge_as_one_over_spp(conv):
     assert checked == 7
 
 
+@pytest.mark.slow
 def test_bsdf_only_sampling_never_converges_under_a_point_light(conv):
     """studio's key light is a point: BSDF samples never hit it, so the image lacks it
     and its error against the MIS image does not fall as 1/spp (no time to error)."""
@@ -140,6 +142,7 @@ def test_pareto_fronts_are_per_reference(conv):
             assert not any(t < p["seconds"] and e < p["relmse"] for t, e, _, _ in pts)
 
 
+@pytest.mark.slow
 def test_figures_and_summary(conv, tmp_path):
     files = convergence.figures(conv, str(tmp_path))
     assert set(files) == {"error_time", "time_to_error"}
@@ -214,6 +217,7 @@ def test_references_in_settings_and_portable_settings():
     assert c.reference_of(mats[0]) is None
 
 
+@pytest.mark.slow
 def test_cli_convergence_with_a_reference_writes_the_cost_and_bias(tmp_path, capsys):
     j = tmp_path / "c.json"
     code = main(["study", "convergence", "--scene", "furnace", "--res", "16",

@@ -30,6 +30,7 @@ def test_layout_point_is_the_inverse_of_values():
         pytest.approx({"exponent": 1e5, "specular_reflectance": 0.2})     # clipped to bounds
 
 
+@pytest.mark.slow
 def test_image_fit_error_is_no_larger_than_the_brdf_fits_in_its_scene():
     """GGX alpha 0.1 under the point light: the BRDF-space fit (L2 up to 60 degrees)
     follows the peak, the image-space fit the image the eye sees, long tail included.
@@ -54,6 +55,7 @@ def test_image_fit_error_is_no_larger_than_the_brdf_fits_in_its_scene():
     assert d["image_error_gain"] == pytest.approx(brdf["image_error"] - image["image_error"])
 
 
+@pytest.mark.slow
 def test_image_fit_recovers_a_models_own_preset():
     """phong-normalized (n 40, ks 0.3, kd 0.5) fitted in image space from the
     registry's starting guess (n 30, ks = kd = 0.25).  Over seeds 0-8 at these settings
@@ -69,6 +71,7 @@ def test_image_fit_recovers_a_models_own_preset():
     assert f["error"] < f["image_fit"]["start_loss"]
 
 
+@pytest.mark.slow
 def test_json_has_space_and_image_error(tmp_path, capsys):
     j = tmp_path / "f.json"
     code, cap = run_cli(["study", "fit", "--space", "both", "--scene", "point", "--res", "16",

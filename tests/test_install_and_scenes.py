@@ -105,6 +105,7 @@ def brdfkit_command():
     return [sys.executable, "-c", "import sys; from brdfkit.cli import main; sys.exit(main())"]
 
 
+@pytest.mark.slow
 def test_cli_malformed_scene_exits_2_with_one_line(tmp_path):
     write(tmp_path / "bad.xml", '<scene version="3.0.0">\n  <bsdf id="material">\n</scene>\n')
     r = subprocess.run(brdfkit_command() + ["render", "--scene", "bad.xml", "lambert"],
@@ -115,6 +116,7 @@ def test_cli_malformed_scene_exits_2_with_one_line(tmp_path):
     assert "line 3, column 3" in lines[0] and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_cli_renders_a_user_scene(tmp_path):
     write(tmp_path / "user.xml", USER_SCENE)
     r = subprocess.run(brdfkit_command() + ["render", "--scene", "user.xml", "--spp", "2",

@@ -247,6 +247,7 @@ def test_set_variant_gives_a_clear_error_not_an_abort(tmp_path):
     assert "CAUGHT" in r.stdout and "apt-get install libllvm19" in r.stdout
 
 
+@pytest.mark.slow
 def test_cli_exit_code_2_without_llvm(tmp_path):
     r = subprocess.run([sys.executable, "-m", "brdfkit.cli", "check", "lambert"],
                        capture_output=True, text=True, timeout=120,
@@ -275,6 +276,7 @@ def test_cli_with_only_14_and_15_is_one_line_and_exit_2_not_an_abort(tmp_path):
     assert r.returncode == 2 and "Cannot select" in r.stderr, r.stderr
 
 
+@pytest.mark.slow
 def test_doctor_lists_every_library_with_its_verdict(tmp_path):
     lib = tmp_path / "libLLVM-15.so.1"
     lib.write_bytes(b"")
@@ -286,6 +288,7 @@ def test_doctor_lists_every_library_with_its_verdict(tmp_path):
     assert "libLLVM in use   none usable" in r.stdout
 
 
+@pytest.mark.slow
 def test_set_variant_is_idempotent_and_switches():
     import mitsuba as mi
 

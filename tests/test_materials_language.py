@@ -129,6 +129,7 @@ def run(args, capsys):
 
 # ---------------------------------------------------------------- every form, every command
 
+@pytest.mark.slow
 def test_check_accepts_every_form(files, tmp_path, capsys):
     path = tmp_path / "r.json"
     typed = [t for t, _ in forms(files)]
@@ -146,6 +147,7 @@ def test_check_accepts_every_form(files, tmp_path, capsys):
     assert "roughconductor" in xml["bsdf_xml"] and "version" not in xml["bsdf_xml"]
 
 
+@pytest.mark.slow
 def test_render_accepts_every_form(files, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("BRDFKIT_CACHE", str(tmp_path / "cache"))
     out_dir = tmp_path / "r"
@@ -167,6 +169,7 @@ def test_render_accepts_every_form(files, tmp_path, capsys, monkeypatch):
     assert mean["user_scaled"] / mean["lambert"] == pytest.approx(0.5 / 0.8, rel=0.05)
 
 
+@pytest.mark.slow
 def test_study_convergence_accepts_every_form(files, tmp_path, capsys):
     path = tmp_path / "c.json"
     typed = [t for t, _ in forms(files)]
@@ -195,6 +198,7 @@ def _write_spec(files, text, name="forms.toml"):
     return path
 
 
+@pytest.mark.slow
 def test_a_report_spec_accepts_every_form_and_runs_plugins_in_its_workers(files, tmp_path):
     # XML paths and plugins relative to the spec file; run from elsewhere
     typed = [os.path.basename(t) if t.startswith(files["dir"]) else t
@@ -212,6 +216,7 @@ def test_a_report_spec_accepts_every_form_and_runs_plugins_in_its_workers(files,
     assert "source" not in doc["spec"]["plugins"][0]
 
 
+@pytest.mark.slow
 def test_a_report_runs_plugins_in_dask_worker_processes(files, tmp_path):
     pytest.importorskip("distributed")
     text = ('plugins = ["user_scaled.py"]\nmaterials = ["user_scaled"]\nscenes = ["point"]\n'

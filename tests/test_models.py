@@ -84,6 +84,7 @@ def test_params_of_reads_dict_and_xml_forms():
 
 # -- every catalog entry loads, validates, renders --------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(CATALOG))
 def test_catalog_entry_loads_validates_and_renders(name):
     from brdfkit.check import check_material

@@ -194,6 +194,7 @@ def test_qualitative_gains_energy_at_grazing_for_small_sigma_as_documented():
 
 # -- the validator ---------------------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("form", ["fujii", "qualitative"])
 @pytest.mark.parametrize("sampling", ["cosine", "uniform"])
 @pytest.mark.parametrize("sigma", [0.0, 0.3, 1.0, 10.0])

@@ -294,6 +294,7 @@ for _ in range(3):                 # brdfkit's check command loads each material
 
 
 @pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"])
+@pytest.mark.slow
 @pytest.mark.parametrize("spec, needle", [
     ({"type": "phong", "diffuse_reflectance": 0.8, "specular_reflectance": 0.5},
      "phong: diffuse_reflectance + specular_reflectance reaches 1.3 > 1"),
@@ -352,20 +353,24 @@ def lighting_albedo_closed_form(theta, kd, ks):
 
 
 def lighting_albedo_dblquad(theta, kd, ks):
+    """The same integral by adaptive quadrature (nested scipy quad): over phi in
+    [0, pi] (the integrand is even in phi) split where (r.w) crosses 0, where it has a
+    kink, then over theta_o."""
     from scipy import integrate
-    r = np.array([-np.sin(theta), 0.0, np.cos(theta)])
+    st, ct = np.sin(theta), np.cos(theta)
 
-    def integrand(phi, t):
-        w = np.array([np.sin(t) * np.cos(phi), np.sin(t) * np.sin(phi), np.cos(t)])
-        return max(0.0, r @ w) * np.cos(t) * np.sin(t)
+    def inner(t):
+        a, b = -st * np.sin(t), ct * np.cos(t)          # r.w = a cos(phi) + b
+        kink = [float(np.arccos(-b / a))] if a != 0 and abs(b / a) < 1 else None
+        v, _ = integrate.quad(lambda phi: max(0.0, a * np.cos(phi) + b), 0.0, np.pi,
+                              points=kink, epsabs=1e-13, epsrel=1e-12, limit=200)
+        return 2 * v * np.cos(t) * np.sin(t)
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        val, _ = integrate.dblquad(integrand, 0, np.pi / 2, 0, 2 * np.pi,
-                                   epsabs=1e-10, epsrel=1e-10)
+    val, _ = integrate.quad(inner, 0.0, np.pi / 2, epsabs=1e-12, epsrel=1e-11, limit=200)
     return kd + ks * val / (np.pi * np.cos(theta))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kd, crossing", [(0.2, 70.3357), (0.0, 76.2261)])
 def test_lighting_albedo_crosses_one_where_the_readme_says(kd, crossing):
     from scipy.optimize import brentq

@@ -123,6 +123,7 @@ def test_lighting_form_is_not_reciprocal(load):
 CHI2_EXPONENTS, CHI2_ANGLES = (1, 10, 100, 1000, 10000), (0, 45, 70, 85)
 
 
+@pytest.mark.slow
 def test_phong_sampling_chi2_across_exponents_and_angles(load):
     """20 chi-square tests at a family-wise significance of 0.01 (Šidák-corrected),
     each on a histogram whose expected counts are the cubature of pdf() per cell."""

@@ -20,6 +20,7 @@ def passes(name, scene, spp_per_pass, count, res, seed0):
     return imgs.mean(axis=0), imgs.var(axis=0, ddof=1)
 
 
+@pytest.mark.slow
 def test_lambert_and_diffuse_are_statistically_indistinguishable_per_pixel():
     """Z-test per pixel and channel (as mitsuba.testing's RenderingRegressionTest),
     independent seeds, 32 renders of 8 spp each, pooled variance (equal under H0),
@@ -53,6 +54,7 @@ def _view_cosines(res, fov_deg=30.0, distance=4.5):
     return np.where(hit & (cos > 0.3), cos, np.nan)   # away from the silhouette
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec, far_from_one", [
     ({"type": "lambert", "reflectance": 1.0}, False),
     ({"type": "roughconductor", "distribution": "ggx", "alpha": 1.0, "material": "none"}, True),
@@ -112,6 +114,7 @@ def test_scene_parameters_are_substitutable_and_checked():
         render("spot", materials.resolve("lambert"), spp=4, res=16, cutof_angle=30)
 
 
+@pytest.mark.slow
 def test_metrics_are_zero_against_itself_and_grow_with_noise():
     img = render("point", materials.resolve("phong-normalized"), spp=16, res=32,
                  progress=False).image
@@ -135,6 +138,7 @@ def test_render_rejects_nonsense_settings():
         render("moon", m)
 
 
+@pytest.mark.slow
 def test_render_outputs_and_reference_cache(tmp_path):
     from brdfkit.comparison import run_comparison
     mats = [materials.resolve(n) for n in ("lambert", "ggx-0.1")]

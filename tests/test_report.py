@@ -53,6 +53,7 @@ def local_run(tmp_path_factory):
     return out, doc, spec_file(tmp)
 
 
+@pytest.mark.slow
 def test_end_to_end_local_writes_a_complete_report(local_run):
     out, doc, _ = local_run
     assert not doc["partial"] and not doc["failures"]
@@ -70,6 +71,7 @@ def test_end_to_end_local_writes_a_complete_report(local_run):
     assert 'src="/' not in text                                    # relative paths only
 
 
+@pytest.mark.slow
 def test_dask_executor_gives_identical_results(local_run, tmp_path):
     out, _, spec_path = local_run
     dask_out = str(tmp_path / "dask")
@@ -78,6 +80,7 @@ def test_dask_executor_gives_identical_results(local_run, tmp_path):
     assert strip(load(dask_out)) == strip(load(out))
 
 
+@pytest.mark.slow
 def test_rerun_recomputes_nothing_and_html_rerenders_from_results(local_run):
     out, _, spec_path = local_run
     again = run_report(load_spec(spec_path), out=out, workers=1, progress=False)
@@ -89,6 +92,7 @@ def test_rerun_recomputes_nothing_and_html_rerenders_from_results(local_run):
     assert open(os.path.join(out, "index.html")).read() == html
 
 
+@pytest.mark.slow
 def test_interrupted_run_resumes_to_the_same_results(local_run, tmp_path):
     out_full, _, spec_path = local_run
     out = str(tmp_path / "resumed")
@@ -108,6 +112,7 @@ def test_interrupted_run_resumes_to_the_same_results(local_run, tmp_path):
     assert strip(load(out)) == strip(load(out_full))
 
 
+@pytest.mark.slow
 def test_a_failing_job_is_reported_and_the_others_complete(tmp_path):
     text = SMALL.replace('"lambert",', '"lambert", {name = "bad", bsdf = {type = "phong", '
                          'exponent = -1}},')
@@ -147,6 +152,7 @@ def test_the_default_spec_names_the_issue_materials_and_its_scenes():
     assert spec["scenes"] == ["point", "studio", "sky", "interreflection", "furnace"]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium is not installed")
 def test_the_report_opens_in_a_real_browser(local_run, tmp_path):
     out, _, _ = local_run
@@ -169,6 +175,7 @@ def test_the_report_opens_in_a_real_browser(local_run, tmp_path):
         shutil.copy(shot, dest)
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_the_command_leaves_a_partial_report_the_next_run_completes(local_run,
                                                                               tmp_path):
     """A real SIGINT to the whole process group, as Ctrl-C in a terminal sends."""

@@ -195,6 +195,7 @@ def clean_run(tmp_path_factory):
 
 # -- interrupted and killed runs -------------------------------------------------------
 
+@pytest.mark.slow
 def test_sigint_leaves_no_process_and_the_rerun_equals_a_clean_run(clean_run, tmp_path):
     out_clean, spec_path = clean_run
     out = tmp_path / "int"
@@ -211,6 +212,7 @@ def test_sigint_leaves_no_process_and_the_rerun_equals_a_clean_run(clean_run, tm
     assert strip(load(str(out))) == strip(load(out_clean))
 
 
+@pytest.mark.slow
 def test_sigkill_of_the_main_process_ends_its_workers_and_the_rerun_equals_a_clean_run(
         clean_run, tmp_path):
     out_clean, spec_path = clean_run
@@ -236,6 +238,7 @@ def _dask_spec(tmp_path):
     return write(tmp_path, "dask.toml", SPEC.replace('name = "faults"', 'name = "dask"'))
 
 
+@pytest.mark.slow
 def test_sigkill_with_a_dask_local_cluster_leaves_no_process(tmp_path):
     pytest.importorskip("distributed")
     out = tmp_path / "dask-killed"
@@ -247,6 +250,7 @@ def test_sigkill_with_a_dask_local_cluster_leaves_no_process(tmp_path):
     assert left == [], left
 
 
+@pytest.mark.slow
 def test_ctrl_c_twice_during_a_dask_run_still_writes_results(tmp_path):
     pytest.importorskip("distributed")
     out = tmp_path / "dask-int"
@@ -266,6 +270,7 @@ def test_ctrl_c_twice_during_a_dask_run_still_writes_results(tmp_path):
 
 # -- one run per folder ------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_second_run_into_the_same_folder_exits_2_naming_the_holder_or_waits(clean_run,
                                                                                 tmp_path):
     _, spec_path = clean_run
@@ -295,6 +300,7 @@ def test_a_second_run_into_the_same_folder_exits_2_naming_the_holder_or_waits(cl
 
 # -- caches verified, not trusted ----------------------------------------------------------
 
+@pytest.mark.slow
 def test_corrupt_cached_jobs_are_recomputed_with_a_warning_naming_the_file(clean_run, tmp_path,
                                                                             capsys):
     out_clean, spec_path = clean_run
@@ -366,6 +372,7 @@ def _umask():
 
 # -- the page always exists ------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_nan_bsdf_in_a_report_keeps_the_page_and_exits_1(tmp_path):
     spec = write(tmp_path, "nan.toml", SPEC.replace(
         'materials = ["lambert", "phong-brdf", {name = "sharp", bsdf = {type = "phong", '
@@ -390,6 +397,7 @@ def test_a_nan_bsdf_in_a_report_keeps_the_page_and_exits_1(tmp_path):
     assert (out / "index.html").read_text() == page
 
 
+@pytest.mark.slow
 def test_write_html_draws_whatever_results_json_holds(clean_run, tmp_path):
     """NaN, inf, empty and missing values everywhere a figure or table reads one."""
     out_clean, _ = clean_run
@@ -430,6 +438,7 @@ def test_html_only_on_a_corrupt_results_json_is_exit_2_naming_it(tmp_path, capsy
 
 # -- failing materials fail alone; exit codes --------------------------------------------------
 
+@pytest.mark.slow
 def test_a_bsdf_that_raises_fails_alone_in_check_render_and_report(tmp_path, capsys):
     plug = plugin_file(tmp_path)
     js = tmp_path / "check.json"
@@ -465,6 +474,7 @@ def test_a_bsdf_that_raises_fails_alone_in_check_render_and_report(tmp_path, cap
     assert "Traceback" in (rep / "index.html").read_text()
 
 
+@pytest.mark.slow
 def test_a_report_with_a_failed_job_exits_3_and_a_crash_is_not_exit_1(tmp_path, capsys,
                                                                       monkeypatch):
     spec = write(tmp_path, "bad.toml", 'materials = [{name = "bad", bsdf = {type = "phong", '
@@ -497,6 +507,7 @@ reference = ""
 """
 
 
+@pytest.mark.slow
 def test_expected_failures_are_xfail_and_an_unexpected_pass_is_xpass(tmp_path, capsys):
     spec = write(tmp_path, "x.toml", XFAIL)
     assert load_spec(spec)["expected_failures"] == {"phong-lighting": ["reciprocity"]}
@@ -572,6 +583,7 @@ def test_unwritable_outputs_and_bad_schedulers_are_exit_2_before_any_work(tmp_pa
 
 # -- files others can read ---------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_everything_is_written_with_the_umask(tmp_path):
     spec = write(tmp_path, "m.toml", XFAIL.replace('scenes = []', 'scenes = ["point"]')
                  .replace('reference = ""', 'reference = "lambert"\nspp = 2\nres = 8\n'
@@ -600,6 +612,7 @@ def test_everything_is_written_with_the_umask(tmp_path):
 
 # -- stale jobs ----------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_job_folders_the_spec_no_longer_names_are_removed_after_a_complete_run(tmp_path):
     text = 'materials = ["lambert", "phong-brdf"]\nscenes = []\nchecks = ["finite"]\n' \
            'studies = []\n[render]\nreference = ""\n'
@@ -617,6 +630,7 @@ def test_job_folders_the_spec_no_longer_names_are_removed_after_a_complete_run(t
 
 # -- studies say when they failed ------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_fit_that_does_not_converge_says_so_and_exits_1(tmp_path, capsys):
     js = tmp_path / "fit.json"
     code = main(["study", "fit", '{"type": "diffuse", "reflectance": 0.0}', "ggx-0.3",

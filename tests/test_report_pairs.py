@@ -202,6 +202,7 @@ def pairs_run(tmp_path_factory):
     return out, doc, str(path)
 
 
+@pytest.mark.slow
 def test_results_name_each_material_s_reference(pairs_run):
     out, doc, _ = pairs_run
     assert not doc["failures"], doc["failures"]
@@ -232,6 +233,7 @@ def test_results_name_each_material_s_reference(pairs_run):
     assert rows["lambert"]["reference"] == "diffuse" and rows["diffuse"]["reference"] == ""
 
 
+@pytest.mark.slow
 def test_the_page_shows_the_pairs(pairs_run):
     out, _, _ = pairs_run
     page = open(os.path.join(out, "index.html")).read()
@@ -243,6 +245,7 @@ def test_the_page_shows_the_pairs(pairs_run):
     assert "could not be drawn" not in page
 
 
+@pytest.mark.slow
 def test_the_page_reads_a_results_json_from_before_pairs(pairs_run, tmp_path):
     out, _, _ = pairs_run
     with open(os.path.join(out, "results.json")) as f:
@@ -265,6 +268,7 @@ def test_the_page_reads_a_results_json_from_before_pairs(pairs_run, tmp_path):
     assert 'compared with <a href="#m-diffuse">diffuse</a>' in page
 
 
+@pytest.mark.slow
 def test_changing_one_reference_recomputes_only_its_renders(pairs_run, tmp_path):
     out, _, path = pairs_run
     import shutil

@@ -32,6 +32,7 @@ def names(cell):
     return [r["model"] for r in cell["candidates"]]
 
 
+@pytest.mark.slow
 def test_lambert_for_a_diffuse_reference_in_every_scene():
     from brdfkit.scenes import available
     scenes = tuple(s for s in ("point", "furnace", "studio") if s in available())
@@ -47,6 +48,7 @@ def test_lambert_for_a_diffuse_reference_in_every_scene():
         assert lam["seconds"] > 0 and lam["seconds_per_spp"] > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("metal", SHARP_METALS)
 def test_never_lambert_for_a_sharp_metal_under_a_point_light(metal):
     d = select.run(select.Config(references=(resolve(metal),), scenes=("point",),
@@ -57,6 +59,7 @@ def test_never_lambert_for_a_sharp_metal_under_a_point_light(metal):
     assert lam["error"] > 2.0
 
 
+@pytest.mark.slow
 def test_dedup_folds_the_brdf_form_into_the_normalised_fit_and_keeps_the_lighting_form():
     ref = resolve("ggx-0.1")
     cands = select.candidates(ref, presets=False)
@@ -85,6 +88,7 @@ def test_dedup_keeps_an_equal_brdf_of_another_model_and_drops_the_reference_itse
     assert same_ref == ["same"]
 
 
+@pytest.mark.slow
 def test_the_matrix_json_has_a_cell_per_reference_and_scene():
     refs = (resolve("diffuse"), resolve("ggx-0.3"))
     d = select.run(select.Config(references=refs, scenes=("point", "furnace"), **QUICK))
@@ -110,6 +114,7 @@ def test_the_matrix_json_has_a_cell_per_reference_and_scene():
     assert all(t["seconds_per_spp"] > 0 for t in d["timings"])
 
 
+@pytest.mark.slow
 def test_one_reference_and_one_scene_keep_the_top_level_recommended_and_candidates(
         tmp_path, capsys):
     j = tmp_path / "s.json"

@@ -17,6 +17,7 @@ SHARP = {"type": "phong", "exponent": 1000, "diffuse_reflectance": 0.1,
 # The convergence study's own tests are in tests/test_convergence.py.
 
 
+@pytest.mark.slow
 def test_fitted_exponent_falls_as_roughness_grows():
     refs = [resolve({"type": "roughconductor", "distribution": "ggx", "alpha": a,
                      "material": "none"}) for a in (0.05, 0.1, 0.2, 0.4)]
@@ -32,6 +33,7 @@ def test_fitted_exponent_falls_as_roughness_grows():
         assert r[-1] > 2 * min(r)
 
 
+@pytest.mark.slow
 def test_stability_marks_the_lighting_form_at_grazing_and_not_a_correct_sharp_lobe():
     d = stability.run(stability.Config(models=("phong lighting / lobe",
                                                "phong normalized / lobe"),
@@ -58,6 +60,7 @@ def test_stability_marks_variance_blow_up_of_uniform_sampling():
         assert p["relative_stderr_exact"] == pytest.approx(exact, rel=0.02)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_stability_never_calls_cosine_or_uniform_sampling_of_a_sharp_lobe_ok(seed):
     """n >= 1e5 below 89 degrees: the sampler misses the lobe (bias) or hits it
@@ -74,6 +77,7 @@ def run_cli(args, capsys):
     return code, capsys.readouterr()
 
 
+@pytest.mark.slow
 def test_cli_study_json_shapes(tmp_path, capsys):
     j = tmp_path / "c.json"
     code, _ = run_cli(["study", "convergence", "--scene", "studio", "--res", "16",
@@ -105,6 +109,7 @@ def test_cli_study_bad_input_exits_2(args, needle, capsys):
     assert code == 2 and needle in cap.err and "Traceback" not in cap.err
 
 
+@pytest.mark.slow
 def test_a_report_renders_its_studies(tmp_path):
     from brdfkit.report import load_spec, run_report
     spec = tmp_path / "s.toml"
@@ -304,6 +309,7 @@ def test_cli_study_fit_builds_its_config_with_model(monkeypatch, tmp_path, capsy
     assert got[-1].model == "phong"
 
 
+@pytest.mark.slow
 def test_studies_do_not_import_the_report():
     import subprocess
     import sys

@@ -51,6 +51,7 @@ def _id(spec):
     return "-".join(str(v) if not isinstance(v, dict) else v["type"] for v in spec.values())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", BUILTINS, ids=_id)
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_mitsuba_builtins_pass_or_warn(llvm_rgb, spec, seed):
@@ -70,6 +71,7 @@ def _g1_mitsuba(theta, alpha):
     return 1.0 if a >= 1.6 else (3.535 * a + 2.181 * a * a) / (1 + 2.276 * a + 2.577 * a * a)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", [0.1, 0.5, 1.0])
 def test_beckmann_monte_carlo_over_quadrature_is_the_g1_ratio(llvm_rgb, alpha):
     """The prediction, against the validator's own figures: at every angle, Monte
@@ -94,6 +96,7 @@ def test_beckmann_monte_carlo_over_quadrature_is_the_g1_ratio(llvm_rgb, alpha):
             4 * row["stderr"] + row["quadrature_error"], row
 
 
+@pytest.mark.slow
 def test_blendbsdf_of_one_sided_bsdfs_gives_nan_weights_below_the_surface(llvm_rgb):
     """Raw Mitsuba first (no validator), then the validator's verdicts."""
     spec = {"type": "blendbsdf", "weight": 0.3, "a": {"type": "diffuse"},

@@ -16,6 +16,7 @@ def registered(llvm_rgb):
     broken_bsdfs.register()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(broken_bsdfs.EXPECTED_FAILURES))
 @pytest.mark.parametrize("seed", [0, 1])
 def test_each_broken_bsdf_is_flagged_by_the_right_checks_only(name, seed):
@@ -33,6 +34,7 @@ def test_each_broken_bsdf_is_flagged_by_the_right_checks_only(name, seed):
         assert any(f["verdict"] == "fail" for f in results[k].figures["effects"])
 
 
+@pytest.mark.slow
 def test_fault_figures_point_at_the_fault():
     r = validate(mi.load_dict({"type": "broken_energy_gain"}))["energy"]
     assert r.figures["max_albedo"] == pytest.approx(1.3, rel=1e-4)
@@ -88,6 +90,7 @@ CORRECT = [
      for d in ("ggx", "beckmann") for a in (0.05, 0.2, 1.0)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", CORRECT, ids=lambda s: "-".join(str(v) for v in s.values()))
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_correct_bsdfs_pass_every_check(spec, seed):

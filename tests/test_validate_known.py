@@ -106,6 +106,7 @@ def test_quadrature_does_not_trust_the_sampler():
     assert rec.verdict == "fail" and "disagree" in rec.summary
 
 
+@pytest.mark.slow
 def test_quadrature_against_an_independent_quadrature():
     """A fine midpoint rule in (cos theta, phi) written here, on smooth lobes."""
     for spec in ({"type": "phong", "exponent": 20, "diffuse_reflectance": 0.3,
@@ -127,6 +128,7 @@ def test_quadrature_against_an_independent_quadrature():
             assert abs(row["quadrature"] - ref) <= row["quadrature_error"] + 2e-4, (spec, row)
 
 
+@pytest.mark.slow
 def test_effect_sizes_make_warn_and_fail_and_tolerances_move_the_line():
     from brdfkit import testing
     beckmann = {"type": "roughconductor", "distribution": "beckmann", "alpha": 0.1,

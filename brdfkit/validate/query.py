@@ -69,12 +69,13 @@ def to_jit(cls, x):
     tens of milliseconds each), and a later write into a mapped numpy array would
     change values Dr.Jit has not computed with yet.
     """
-    dtype = _DTYPES[dr.type_v(cls)]
-    x = np.asarray(x, dtype).ravel()
-    buf = np.empty(x.size + _ALIGN // x.itemsize, dtype)
-    start = (-buf.ctypes.data % _ALIGN) // x.itemsize
-    out = buf[start:start + x.size]
-    out[...] = x
+    dtype = np.dtype(_DTYPES[dr.type_v(cls)])
+    x = np.asarray(x)
+    n, size = x.size, dtype.itemsize
+    buf = np.empty(n + _ALIGN // size, dtype)
+    start = (-buf.__array_interface__["data"][0] % _ALIGN) // size
+    out = buf[start:start + n]
+    np.copyto(out.reshape(x.shape), x, casting="unsafe")   # one copy, cast included
     return cls(out)
 
 

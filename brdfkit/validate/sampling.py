@@ -41,7 +41,7 @@ is compared on the upper hemisphere only.
 import drjit as dr
 import mitsuba as mi
 import numpy as np
-from scipy import stats
+from scipy.special import chdtrc
 
 from . import cubature, domain, peaks, query, sphere
 from .energy import check_angles, has_transmission
@@ -208,7 +208,7 @@ def chi_square(observed, expected_p, total, error_p=None):
     v = np.concatenate([var[~small], pooled[2][keep]])
     stat = float(((o - e) ** 2 / (e + v)).sum())
     dof = max(len(e) - 1, 1)
-    return stat, dof, float(stats.chi2.sf(stat, dof)), outside
+    return stat, dof, float(chdtrc(dof, stat)), outside
 
 
 def consistency(bsdfs, wi, which, seed, count=1 << 16):
