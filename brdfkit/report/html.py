@@ -13,6 +13,7 @@ import html
 import json
 import math
 import os
+import re
 import traceback
 from string import Template
 
@@ -169,23 +170,47 @@ def error_box(what, exc=None):
 
 
 class _Figures:
-    """Draws figures into ``out/figures`` and remembers which files it wrote."""
+    """Draws figures into ``out/figures`` and remembers which files it wrote.
+
+    A call records the figure and returns a placeholder; :meth:`draw` then draws every
+    recorded figure, in a few processes when there are many (each figure is a
+    matplotlib drawing from the results, independent of the others), and
+    :meth:`fill` puts each figure's HTML (or its error box) in its placeholder."""
+
+    #: Below this many figures they are drawn here, without starting processes.
+    PARALLEL_FROM = 12
 
     def __init__(self, out):
-        self.out, self.written = out, set()
+        self.out, self.written, self.tasks = out, set(), []
 
     def __call__(self, rel, make, caption):
-        try:
-            fig, _ = make()
-            count = getattr(fig, "nonfinite", 0)
-            plots.save(fig, os.path.join(self.out, rel))
-        except Exception as exc:
-            return f"<figure>{error_box(caption, exc)}</figure>"
-        self.written.add(os.path.normpath(rel))
-        mark = (f'<br><span class="nonfinite">{count} NaN/inf/missing values (marked)</span>'
-                if count else "")
-        return (f'<figure><img src="{esc(rel)}" alt="{esc(caption)}"><figcaption>{esc(caption)}'
-                f'{mark}</figcaption></figure>')
+        self.tasks.append((rel, make, caption))
+        return f"\x00figure {len(self.tasks) - 1}\x00"
+
+    def draw(self):
+        """Draw every recorded figure; returns {index: HTML}."""
+        n = len(self.tasks)
+        outcomes = None
+        if n >= self.PARALLEL_FROM and (os.cpu_count() or 1) > 1:
+            outcomes = _draw_in_processes(self.tasks, self.out)
+        if outcomes is None:
+            outcomes = [_draw_one(self.tasks, self.out, i) for i in range(n)]
+        html = {}
+        for i, (count, error, tb) in enumerate(outcomes):
+            rel, _, caption = self.tasks[i]
+            if error is not None:
+                html[i] = (f'<figure><div class="drawerror"><b>{esc(caption)} could not be '
+                           f'drawn</b>: {esc(error)}<pre>{esc(tb)}</pre></div></figure>')
+                continue
+            self.written.add(os.path.normpath(rel))
+            mark = (f'<br><span class="nonfinite">{count} NaN/inf/missing values (marked)'
+                    f'</span>' if count else "")
+            html[i] = (f'<figure><img src="{esc(rel)}" alt="{esc(caption)}"><figcaption>'
+                       f'{esc(caption)}{mark}</figcaption></figure>')
+        return html
+
+    def fill(self, text, html):
+        return re.sub("\x00figure (\\d+)\x00", lambda m: html[int(m.group(1))], text)
 
     def remove_stale(self):
         """Delete figures/*.png that this rendering did not write (removed materials)."""
@@ -197,6 +222,45 @@ class _Figures:
                     os.unlink(os.path.join(folder, name))
                 except OSError:
                     pass
+
+
+_TASKS = None                  # the figures a forked drawing process inherits
+
+
+def _draw_one(tasks, out, i):
+    """Draw figure ``i`` of ``tasks``: (non-finite count, error or None, traceback)."""
+    rel, make, _ = tasks[i]
+    try:
+        fig, _ = make()
+        count = getattr(fig, "nonfinite", 0)
+        plots.save(fig, os.path.join(out, rel))
+        return count, None, ""
+    except Exception as exc:
+        return 0, f"{type(exc).__name__}: {exc}", traceback.format_exc()
+
+
+def _draw_forked(args):
+    out, i = args
+    return _draw_one(_TASKS, out, i)
+
+
+def _draw_in_processes(tasks, out):
+    """Every figure drawn by two forked processes (they inherit the figures' data and
+    drawing functions), or None where processes cannot be forked here."""
+    import multiprocessing
+    global _TASKS
+    try:
+        ctx = multiprocessing.get_context("fork")
+    except ValueError:
+        return None
+    _TASKS = tasks
+    try:
+        with ctx.Pool(min(2, os.cpu_count() or 1)) as pool:
+            return pool.map(_draw_forked, [(out, i) for i in range(len(tasks))], chunksize=2)
+    except OSError:
+        return None
+    finally:
+        _TASKS = None
 
 
 def _material_section(doc, m, slug, fig):
@@ -470,6 +534,7 @@ def write_html(out):
             _guard("references", lambda: _references(doc)) + sections,
             studies=_guard("studies", lambda: _studies(doc, out)),
             environment=_guard("environment", lambda: _environment(doc)))
+    page = fig.fill(page, fig.draw())
     atomic_write_text(os.path.join(out, "index.html"), page)
     fig.remove_stale()
     return os.path.join(out, "index.html")
