@@ -27,6 +27,8 @@ import sys
 import tempfile
 import time
 
+from brdfkit.libllvm import cpu_name, cpu_vector_width
+
 BUDGETS = {"cold": 120.0, "warm": 90.0}
 
 
@@ -76,7 +78,7 @@ def main(argv=None):
     os.makedirs(base, exist_ok=True)
     home = os.path.join(base, "home")
     os.makedirs(home, exist_ok=True)
-    print(f"machine: {os.cpu_count()} cores; {_cpu()}")
+    print(f"machine: {os.cpu_count()} cores; {cpu_name()}; {cpu_vector_width()}")
     seen = {}
     for name in ("cold", "warm"):
         out = os.path.join(base, f"report-{name}")
@@ -90,17 +92,6 @@ def main(argv=None):
     if not args.keep:
         shutil.rmtree(base, ignore_errors=True)
     return 0
-
-
-def _cpu():
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
 
 
 if __name__ == "__main__":

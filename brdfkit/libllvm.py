@@ -345,6 +345,18 @@ def configure():
     return path
 
 
+def cpu_name():
+    """The CPU's model name (Linux: /proc/cpuinfo), else what ``platform`` says."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def cpu_vector_width():
     """The widest SIMD extension the CPU reports, e.g. 'AVX-512 (16 floats)'."""
     try:

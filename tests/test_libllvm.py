@@ -182,13 +182,9 @@ def _env(tmp_path, **extra):
     return env
 
 
-@pytest.mark.slow
-def test_setup_installs_libllvm19_when_only_14_and_15_are_there(tmp_path):
-    """scripts/libllvm.sh (setup's libLLVM step) with a folder of only 14 and 15: it says
-    why each is rejected, one line each, and asks apt-get for libllvm19."""
-    if os.geteuid() != 0:
-        pytest.skip("setup calls apt-get directly only as root")
-    folder = _link_libs(tmp_path, (14, 15))
+def _setup_step(tmp_path, folder):
+    """Run scripts/libllvm.sh (setup's libLLVM step) searching only ``folder``, with an
+    ``apt-get`` on PATH that records what it is asked and installs nothing."""
     fakebin = tmp_path / "bin"
     fakebin.mkdir()
     log = tmp_path / "apt.log"
@@ -198,8 +194,18 @@ def test_setup_installs_libllvm19_when_only_14_and_15_are_there(tmp_path):
                PATH=f"{fakebin}{os.pathsep}{os.environ['PATH']}")
     r = subprocess.run(["bash", os.path.join(ROOT, "scripts", "libllvm.sh"), sys.executable],
                        capture_output=True, text=True, env=env, timeout=300)
+    return r, (log.read_text() if log.exists() else None)
+
+
+@pytest.mark.slow
+def test_setup_installs_libllvm19_when_only_14_and_15_are_there(tmp_path):
+    """With a folder of only 14 and 15, setup says why each is rejected, one line each,
+    and asks apt-get for libllvm19."""
+    if os.geteuid() != 0:
+        pytest.skip("setup calls apt-get directly only as root")
+    r, apt = _setup_step(tmp_path, _link_libs(tmp_path, (14, 15)))
     out = r.stdout + r.stderr
-    assert "install -y -qq libllvm19" in log.read_text(), out
+    assert apt is not None and "install -y -qq libllvm19" in apt, out
     assert r.returncode != 0                     # the fake apt-get installed nothing
     before = r.stdout.split("installing libllvm19")[0]
     rejected = [ln for ln in before.splitlines() if ln.startswith("libLLVM: rejected")]
@@ -215,17 +221,10 @@ def test_setup_installs_nothing_when_a_library_passes(tmp_path):
     passing = [(p, v) for p, v in _installed() if v and v >= 16]
     if not passing:
         pytest.skip("no libLLVM 16+ on this machine")
-    folder = _link_libs(tmp_path, {passing[0][1]} | {v for _, v in _installed() if v in (14, 15)})
-    fakebin = tmp_path / "bin"
-    fakebin.mkdir()
-    (fakebin / "apt-get").write_text(f'#!/bin/sh\necho "$@" >> {tmp_path / "apt.log"}\n')
-    (fakebin / "apt-get").chmod(0o755)
-    env = _env(tmp_path, BRDFKIT_LIBLLVM_DIRS=str(folder),
-               PATH=f"{fakebin}{os.pathsep}{os.environ['PATH']}")
-    r = subprocess.run(["bash", os.path.join(ROOT, "scripts", "libllvm.sh"), sys.executable],
-                       capture_output=True, text=True, env=env, timeout=300)
+    versions = {passing[0][1]} | {v for _, v in _installed() if v in (14, 15)}
+    r, apt = _setup_step(tmp_path, _link_libs(tmp_path, versions))
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "using" in r.stdout and not (tmp_path / "apt.log").exists()
+    assert "using" in r.stdout and apt is None
 
 
 def _run(code, **env):

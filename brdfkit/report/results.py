@@ -32,7 +32,7 @@ def environment(spec):
     from ..doctor import versions
     env = {"versions": versions(), "variant": spec["variant"], "seeds": spec["seeds"],
            "libllvm": os.environ.get(libllvm.ENV_VAR) or _try(libllvm.find_libllvm),
-           "cpu": _cpu_name(), "cpu_vector_width": libllvm.cpu_vector_width(),
+           "cpu": libllvm.cpu_name(), "cpu_vector_width": libllvm.cpu_vector_width(),
            "platform": platform.platform(), "git_commit": _git_commit()}
     return env
 
@@ -42,17 +42,6 @@ def _try(fn):
         return fn()
     except Exception as exc:
         return f"unavailable ({exc})"
-
-
-def _cpu_name():
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def _git_commit():
