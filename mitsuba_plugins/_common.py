@@ -198,7 +198,10 @@ def exponent_rule():
 def check_stored_float(plugin, name, value, rule=None):
     """``value`` as a float that is >= 0 and finite *as stored* (float32 in the usual
     variants: 1e40 is a finite double but inf in float32), or
-    :class:`PluginParameterError` naming ``name`` and ``rule``."""
+    :class:`PluginParameterError` naming ``name`` and ``rule``.  A boolean is refused,
+    as Mitsuba's own plugins refuse one where a float is expected (``True`` is not 1.0)."""
+    if isinstance(value, (bool, np.bool_)):
+        raise PluginParameterError(plugin, name, value, "a float >= 0, not a boolean")
     try:
         x = float(value)
     except (TypeError, ValueError):

@@ -110,6 +110,12 @@ def _classes():
         def f(self, si, wo):
             return dr.select(mi.Frame3f.cos_theta(wo) < 1e-3, dr.nan, R * dr.inv_pi)
 
+    class NegativeAlbedo(Base):
+        """f = -R / pi: a sign error.  Its albedo is -R at every angle; its samples are
+        drawn exactly from its pdf with weight eval / pdf (negative), and it is
+        reciprocal: energy (albedo < 0) and finite (negative values) catch it."""
+        reflectance = -R
+
     class HiddenLobe(Base):
         n = 200.0
 
@@ -174,6 +180,7 @@ def _classes():
     return {"broken_nonreciprocal": NonReciprocal, "broken_energy_gain": EnergyGain,
             "broken_pdf": WrongPdf, "broken_weight": WrongWeight,
             "broken_nan_grazing": NanGrazing, "broken_hidden_lobe": HiddenLobe,
+            "broken_negative_albedo": NegativeAlbedo,
             "broken_transmission_gain": TransmissionGain}
 
 
@@ -185,6 +192,7 @@ EXPECTED_FAILURES = {
     "broken_weight": {"energy", "sampling"},
     "broken_nan_grazing": {"finite", "energy", "reciprocity", "sampling"},
     "broken_hidden_lobe": {"energy"},
+    "broken_negative_albedo": {"energy", "finite"},
     "broken_transmission_gain": {"energy"},
 }
 

@@ -427,3 +427,13 @@ def test_lobe_selection_weights_are_channel_means_not_luminance():
     assert p_mean / p_lum - 1 == pytest.approx(0.036, abs=5e-4)
     assert (1 - p_mean) / (1 - p_lum) <= ratio.min() and ratio.max() <= p_mean / p_lum
     assert ratio.max() - 1 > 0.02
+
+
+@pytest.mark.parametrize("spec, name", [
+    ({"type": "phong", "exponent": True}, "exponent"),
+    ({"type": "blinnphong", "exponent": False}, "exponent"),
+    ({"type": "orennayar", "sigma": True}, "sigma")])
+def test_a_boolean_where_a_float_is_expected_is_refused(spec, name):
+    """Mitsuba's own plugins refuse a bool for a float; True is not 1.0."""
+    with pytest.raises(Exception, match=f"{name}=.*not a boolean"):
+        mi.load_dict(spec)

@@ -97,3 +97,17 @@ def test_correct_bsdfs_pass_every_check(spec, seed):
     results = validate(mi.load_dict(spec), seed=seed, significance=TEST_SIGNIFICANCE)
     assert all(r.passed for r in results.values()), \
         {k: r.summary for k, r in results.items() if not r.passed}
+
+
+def test_a_negative_albedo_fails_energy_on_its_own_law():
+    """Energy is a law about [0, 1]: albedo -0.5 is a failing 'negative' finding (it
+    passed before, as 'max albedo -0.5000'), and assert_energy_conserving raises."""
+    from brdfkit.testing import assert_energy_conserving
+    bsdf = mi.load_dict({"type": "broken_negative_albedo"})
+    r = validate(bsdf, checks=["energy"])["energy"]
+    assert r.verdict == "fail" and "albedo < 0" in r.summary
+    neg = [f for f in r.figures["effects"] if f["kind"] == "negative"]
+    assert neg and all(f["significant"] and f["verdict"] == "fail" for f in neg)
+    assert max(f["effect"] for f in neg) == pytest.approx(broken_bsdfs.R, rel=1e-3)
+    with pytest.raises(AssertionError, match="albedo < 0"):
+        assert_energy_conserving(bsdf)

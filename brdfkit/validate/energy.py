@@ -21,6 +21,8 @@ Findings, each with its size (see :mod:`.record`):
   Monte Carlo: z * stderr); effect rho - 1.
 * ``disagreement``: the two estimates differ by more than z * stderr + the
   quadrature error; effect |Q - MC| / max(Q, MC), the relative difference.
+* ``negative``: rho below 0 beyond its error (an albedo is a fraction of the incident
+  power: energy is a law about [0, 1]); effect -rho.
 
 z comes from the Šidák-corrected significance.  BSDFs with delta components
 have no ``eval`` to integrate: for them only the Monte Carlo curve is reported
@@ -316,8 +318,17 @@ def energy(bsdf, angles=None, samples=1 << 16, seed=0, significance=0.01, mode=M
         f_dis = finding(disagree[a].any(), float(rel_diff[a][disagree[a]].max())
                         if disagree[a].any() else float(rel_diff[a].max()), tol,
                         kind="disagreement", theta_deg=theta)
-        rows[-1]["verdict"] = worst([f_ex["verdict"], f_dis["verdict"]])
-        findings += [f_ex, f_dis]
+        # energy is a law about [0, 1]: an albedo below 0 beyond its error (quadrature:
+        # its error; Monte Carlo: z stderr) is a finding too.  Sample weights of a
+        # correct BSDF are never negative, so this test adds no false alarm.
+        low = np.minimum(np.where(np.isnan(quad[a]), np.inf, quad[a] + qerr[a]),
+                         mc[a] + z_one * se[a] + 1e-6)
+        lowest = float(np.min(np.where(np.isnan(quad[a]), mc[a], np.minimum(quad[a], mc[a]))))
+        f_neg = finding(bool((low < 0).any()), max(-lowest, 0.0), tol, kind="negative",
+                        theta_deg=theta)
+        rows[-1]["negative"] = bool((low < 0).any())
+        rows[-1]["verdict"] = worst([f_ex["verdict"], f_dis["verdict"], f_neg["verdict"]])
+        findings += [f_ex, f_dis, f_neg]
     verdict = worst(f["verdict"] for f in findings)
     if counter.count:
         verdict = "fail"
@@ -326,7 +337,8 @@ def energy(bsdf, angles=None, samples=1 << 16, seed=0, significance=0.01, mode=M
     max_albedo = worst_row["quadrature"] if not delta else worst_row["monte_carlo"]
     summary = f"max albedo {max_albedo:.4f} at {worst_row['theta_deg']:.0f} deg"
     reasons = []
-    for kind, label in (("excess", "albedo > 1"), ("disagreement", "eval and sample disagree")):
+    for kind, label in (("excess", "albedo > 1"), ("negative", "albedo < 0"),
+                        ("disagreement", "eval and sample disagree")):
         hits = [f for f in findings if f["kind"] == kind and f["significant"]]
         if hits:
             big = max(hits, key=lambda f: f["effect"])
