@@ -246,7 +246,10 @@ def _draw_forked(args):
 
 def _draw_in_processes(tasks, out):
     """Every figure drawn by two forked processes (they inherit the figures' data and
-    drawing functions), or None where processes cannot be forked here."""
+    drawing functions), or None where that cannot be done here; the caller then draws
+    them itself.  The children draw with matplotlib only; should one never finish (a
+    lock another thread of this process held when it forked), the pool is ended after a
+    generous time and the figures are drawn here instead, so the page is never lost."""
     import multiprocessing
     global _TASKS
     try:
@@ -256,8 +259,10 @@ def _draw_in_processes(tasks, out):
     _TASKS = tasks
     try:
         with ctx.Pool(min(2, os.cpu_count() or 1)) as pool:
-            return pool.map(_draw_forked, [(out, i) for i in range(len(tasks))], chunksize=2)
-    except OSError:
+            pending = pool.map_async(_draw_forked, [(out, i) for i in range(len(tasks))],
+                                     chunksize=2)
+            return pending.get(timeout=60 + 5 * len(tasks))
+    except (OSError, multiprocessing.TimeoutError):
         return None
     finally:
         _TASKS = None
