@@ -287,11 +287,18 @@ def cmd_study(args):
     if args.json:
         check_output_file(args.json, "--json")
     config = study.Config(**_study_settings(args), seed=args.seed).check("--")
+    if getattr(study, "JIT_ONLY", False) and args.variant.startswith("scalar_"):
+        from .errors import ParameterError
+        raise ParameterError("--variant", args.variant,
+                             f"a JIT variant for study {args.study} (llvm_ad_rgb, "
+                             f"llvm_ad_spectral, cuda_ad_rgb, cuda_ad_spectral)")
     set_variant(args.variant)
     _import_files(args)
     for m in config.all_materials():
         m.load()                        # bad materials fail before any work
     data = study.run(config)
+    if args.json:                       # the data first: a figure that fails loses nothing
+        atomic_write_json(args.json, data)
     data["files"] = study.figures(data, out)
     if args.json:
         atomic_write_json(args.json, data)
@@ -312,8 +319,8 @@ def _nonneg_float(name):
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}")
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {v}")
+        if not (v > 0 and v != float("inf")):
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {v}")
         return v
     return parse
 

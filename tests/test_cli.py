@@ -130,3 +130,44 @@ def test_console_script_is_installed():
     exe = os.path.join(os.path.dirname(sys.executable), "brdfkit")
     r = subprocess.run([exe, "materials"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and "lambert" in r.stdout
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "-1"])
+def test_a_non_finite_select_tolerance_is_exit_2_before_any_work(value, capsys):
+    assert main(["study", "select", "--scene", "furnace", "--tolerance", value,
+                 "orennayar-0.3"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--tolerance" in err[0] and "finite" in err[0]
+
+
+def test_a_non_finite_select_tolerance_in_a_spec_is_a_spec_error(tmp_path):
+    from brdfkit.errors import ParameterError
+    from brdfkit.report import load_spec
+    spec = tmp_path / "s.toml"
+    spec.write_text('materials = ["lambert"]\nscenes = ["furnace"]\n'
+                    '[studies.select]\nreferences = ["orennayar-0.3"]\ntolerance = inf\n')
+    with pytest.raises(ParameterError, match="studies.select.tolerance"):
+        load_spec(str(spec))
+
+
+def test_a_study_writes_its_json_before_its_figures(tmp_path, monkeypatch, capsys):
+    """A figure that fails (exit 3) loses no data: the JSON is already written."""
+    from brdfkit.studies import fit
+
+    def broken_figures(data, out):
+        raise RuntimeError("figure failed")
+    monkeypatch.setattr(fit, "run", lambda config: {"fits": [], "marker": 42})
+    monkeypatch.setattr(fit, "figures", broken_figures)
+    out = tmp_path / "fit.json"
+    assert main(["study", "fit", "--out", str(tmp_path / "figs"), "--json", str(out),
+                 "ggx-0.1"]) == 3
+    assert json.loads(out.read_text())["marker"] == 42
+
+
+@pytest.mark.parametrize("argv", [["study", "fit", "ggx-0.1"],
+                                  ["study", "select", "--scene", "furnace", "--tolerance", "2",
+                                   "orennayar-0.3"]])
+def test_studies_that_need_a_jit_variant_refuse_a_scalar_one_with_exit_2(argv, capsys):
+    assert main([*argv[:2], "--variant", "scalar_rgb", *argv[2:]]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--variant" in err[0] and "JIT variant" in err[0]

@@ -24,6 +24,8 @@ Every study module has the same small interface:
   path}``;
 * ``summary(data)``: lines for the terminal;
 * ``failures(data)`` (``fit`` only): what the study found failed, one line each;
+* ``JIT_ONLY = True`` where the study cannot run in a ``scalar_*`` variant (the
+  command refuses one before any work);
 * optionally ``parts(config)``, ``run_part(config, part)`` and ``merge(config,
   results)`` (``stability``): the study in independent parts, which a report runs as
   parallel jobs (``run`` is then ``merge`` of every ``run_part``).

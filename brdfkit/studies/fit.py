@@ -20,6 +20,10 @@ from .fit_brdf import _Layout, fit_model, fit_one, fitted_spec, walter_mirror_ex
 from .fit_image import (converged_image, fit_image, image_error, image_error_floor,
                         reference_image)
 
+#: The study needs a vectorised (JIT) variant: its fits query the BSDFs in Dr.Jit
+#: arrays and differentiate renders.
+JIT_ONLY = True
+
 __all__ = ["Config", "run", "figures", "summary", "failures", "fitted_material", "fit_one",
            "fit_image", "fit_model", "fitted_spec", "walter_mirror_exponent", "image_error",
            "image_error_floor", "converged_image", "_Layout"]

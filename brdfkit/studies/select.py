@@ -95,6 +95,10 @@ from . import cost
 from . import fit as _fit
 from .base import StudyConfig, check_int, check_scene
 
+#: The study needs a vectorised (JIT) variant: it queries the BSDFs in Dr.Jit
+#: arrays to merge equal candidates and fit them.
+JIT_ONLY = True
+
 #: Relative tolerance of two BSDFs' eval and pdf values (of the larger) to be the same.
 DEDUP_RTOL = 1e-4
 
@@ -335,8 +339,8 @@ class Config(StudyConfig):
         for s in self.scenes:
             check_scene(p, "scenes", s)
         if isinstance(self.tolerance, bool) or not isinstance(self.tolerance, (int, float)) \
-                or not self.tolerance > 0:
-            raise ParameterError(p("tolerance"), self.tolerance, "a mean ΔE2000 > 0")
+                or not 0 < self.tolerance < float("inf"):
+            raise ParameterError(p("tolerance"), self.tolerance, "a finite mean ΔE2000 > 0")
         if isinstance(self.target, bool) or not isinstance(self.target, (int, float)) \
                 or not 0 < self.target < 1:
             raise ParameterError(p("target"), self.target, "a relMSE in (0, 1)")
@@ -344,8 +348,10 @@ class Config(StudyConfig):
         check_int(p, "res", self.res, *RES_RANGE)
         check_int(p, "repeats", self.repeats, 1)
         if isinstance(self.min_seconds, bool) or \
-                not isinstance(self.min_seconds, (int, float)) or not self.min_seconds > 0:
-            raise ParameterError(p("min_seconds"), self.min_seconds, "seconds > 0")
+                not isinstance(self.min_seconds, (int, float)) or \
+                not 0 < self.min_seconds < float("inf"):
+            raise ParameterError(p("min_seconds"), self.min_seconds, "a finite number of "
+                                 "seconds > 0")
         if not isinstance(self.presets, bool):
             raise ParameterError(p("presets"), self.presets, "true or false")
         check_int(p, "seed", self.seed, 0)
