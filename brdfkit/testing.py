@@ -1,8 +1,8 @@
 """Assertions for a BSDF plugin's own unit tests.
 
-Each takes a BSDF object or a ``mi.load_dict`` dict (the variant must be set and
-the plugin registered, e.g. by :func:`brdfkit.set_variant` and
-``mi.register_bsdf``) and raises ``AssertionError`` with the figures when the
+Each takes a BSDF object, a ``mi.load_dict`` dict or a material written as on the
+command line (``"lambert"``, ``"ggx-0.1"``; the variant must be set and the plugin
+registered, e.g. by :func:`brdfkit.set_variant` and ``mi.register_bsdf``) and raises ``AssertionError`` with the figures when the
 check's verdict is ``fail`` (and, with ``strict=True``, ``warn``: a significant
 finding within the practical tolerance).  Other keyword arguments go to the
 check (see :mod:`brdfkit.validate`), e.g. ``tolerance=0.001``.
@@ -20,8 +20,30 @@ from .validate import CHECKS, validate
 
 
 def _bsdf(bsdf):
+    """A BSDF object from what the assertions accept: a BSDF, a ``mi.load_dict`` dict,
+    or a material as the command line writes it (catalog name, plugin name, inline
+    JSON, FILE.xml)."""
     import mitsuba as mi
-    return mi.load_dict(bsdf) if isinstance(bsdf, dict) else bsdf
+    if isinstance(bsdf, dict):
+        return mi.load_dict(bsdf)
+    if isinstance(bsdf, str):
+        from .materials import resolve
+        return resolve(bsdf).load()
+    if isinstance(bsdf, mi.BSDF):
+        return bsdf
+    raise TypeError(f"bsdf must be a mitsuba BSDF, a mi.load_dict dict or a material name "
+                    f"(as on the command line), not {type(bsdf).__name__}")
+
+
+def _check_tolerance(tolerance):
+    """A practical tolerance is a finite number >= 0 (as the command line requires)."""
+    from .errors import ParameterError
+    if tolerance is None:
+        return
+    ok = not isinstance(tolerance, bool) and isinstance(tolerance, (int, float)) and \
+        0 <= tolerance < float("inf")
+    if not ok:
+        raise ParameterError("tolerance", tolerance, "a finite number >= 0")
 
 
 def _shorten(text, limit=60):
@@ -33,6 +55,7 @@ def _bad(rec, strict):
 
 
 def _assert(name, bsdf, strict=False, **kwargs):
+    _check_tolerance(kwargs.get("tolerance"))
     rec = CHECKS[name](_bsdf(bsdf), **kwargs)
     if _bad(rec, strict):
         raise AssertionError(f"{name}: {_shorten(rec.summary)}") from _Details(rec)
@@ -68,6 +91,13 @@ def assert_finite(bsdf, strict=False, **kwargs):
 
 def assert_valid_bsdf(bsdf, seed=0, significance=0.01, strict=False, tolerance=None):
     """All four checks, with the significance split over them (see :func:`validate`)."""
+    if isinstance(tolerance, dict):
+        for value in tolerance.values():
+            _check_tolerance(value)
+    elif tolerance is not None:         # one number: every check's tolerance
+        from .validate.record import DEFAULT_TOLERANCES
+        _check_tolerance(tolerance)
+        tolerance = {name: tolerance for name in DEFAULT_TOLERANCES}
     results = validate(_bsdf(bsdf), seed=seed, significance=significance,
                        tolerance=tolerance)
     failed = {k: r for k, r in results.items() if _bad(r, strict)}

@@ -199,3 +199,19 @@ def test_lobe_domain_maps_directions_back_to_their_cells():
     q = np.stack([x.ravel(), y.ravel()], -1)
     _, jac = doms.forward_jit(q, np.zeros(len(q)))
     assert abs(np.array(jac).sum() * (np.pi / n) * (2 / n) - 4 * np.pi) < 1e-3
+
+
+def test_the_assertions_take_the_material_language_and_refuse_a_bad_tolerance():
+    from brdfkit.errors import ParameterError
+    from brdfkit.testing import assert_energy_conserving, assert_valid_bsdf
+    assert_valid_bsdf("lambert")                       # a catalog name, as on the CLI
+    assert_energy_conserving('{"type": "lambert", "reflectance": 0.5}')
+    with pytest.raises(AssertionError, match="albedo > 1"):
+        assert_energy_conserving('{"type": "lambert", "reflectance": 1.2}')
+    for bad in (-1, float("inf"), float("nan"), True):
+        with pytest.raises(ParameterError, match="tolerance"):
+            assert_energy_conserving("lambert", tolerance=bad)
+    with pytest.raises(ParameterError, match="tolerance"):
+        assert_valid_bsdf("lambert", tolerance=-1)
+    with pytest.raises(TypeError, match="mitsuba BSDF"):
+        assert_energy_conserving(3.0)
