@@ -6,6 +6,7 @@ can be written, made before any work."""
 
 import hashlib
 import json
+import math
 import os
 import sys
 import tempfile
@@ -65,8 +66,58 @@ def atomic_write_text(path, text):
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def atomic_write_json(path, obj):
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_jsonable) + "\n")
+def atomic_write_json(path, obj, indent=2):
+    """Write ``obj`` as strict JSON (see :func:`strict`), atomically."""
+    atomic_write_text(path, json.dumps(strict(obj), indent=indent, allow_nan=False,
+                                       default=_jsonable) + ("\n" if indent else ""))
+
+
+#: The key beside which a dict records why some of its values are null.
+UNDEFINED = "_undefined"
+
+
+def strict(obj):
+    """``obj`` with every NaN or infinity replaced by null, so that strict JSON parsers
+    (``JSON.parse``, ``jq``) read the file; a dict that held one says which and why
+    under ``"_undefined"``: ``{"slope": null, "_undefined": {"slope": "NaN"}}``.
+    numpy scalars and arrays become Python numbers and lists.
+
+    >>> strict({"a": float("nan"), "b": [1.0, float("inf")], "c": 2})
+    {'a': None, 'b': [1.0, None], 'c': 2, '_undefined': {'a': 'NaN', 'b': 'non-finite entries'}}
+    """
+    try:
+        import numpy as np
+    except ImportError:              # pragma: no cover
+        np = None
+
+    def why(x):
+        return "NaN" if math.isnan(x) else ("+inf" if x > 0 else "-inf")
+
+    def walk(x):
+        """(converted value, reason or None)."""
+        if np is not None and isinstance(x, np.ndarray):
+            x = x.tolist()
+        elif np is not None and isinstance(x, np.generic):
+            x = x.item()
+        if isinstance(x, float):
+            return (x, None) if math.isfinite(x) else (None, why(x))
+        if isinstance(x, dict):
+            out, notes = {}, {}
+            for k, v in x.items():
+                out[k], note = walk(v)
+                if note:
+                    notes[str(k)] = note
+            if notes:
+                out[UNDEFINED] = {**out.get(UNDEFINED, {}), **notes} \
+                    if isinstance(out.get(UNDEFINED), dict) else notes
+            return out, None
+        if isinstance(x, (list, tuple)):
+            items = [walk(v) for v in x]
+            return [v for v, _ in items], ("non-finite entries" if any(n for _, n in items)
+                                           else None)
+        return x, None
+
+    return walk(obj)[0]
 
 
 def _jsonable(x):

@@ -207,3 +207,29 @@ def test_ctrl_c_on_the_command_leaves_a_partial_report_the_next_run_completes(lo
     doc = run_report(load_spec(spec_path), out=str(out), workers=1, progress=False)
     assert doc["run"]["jobs"]["cached"] == finished
     assert strip(load(str(out))) == strip(load(out_full))
+
+
+def _refuse_constant(name):
+    raise ValueError(f"non-standard JSON constant {name}")
+
+
+def test_every_json_file_of_a_report_is_strict_json(local_run):
+    """NaN and Infinity are not JSON: strict parsers (JSON.parse) refuse them."""
+    out, _, _ = local_run
+    files = [os.path.join(out, "results.json")] + [
+        os.path.join(d, f) for d, _, fs in os.walk(os.path.join(out, "jobs"))
+        for f in fs if f.endswith(".json")]
+    for path in files:
+        with open(path, encoding="utf-8") as f:
+            json.loads(f.read(), parse_constant=_refuse_constant)
+
+
+def test_undefined_numbers_are_written_as_null_with_the_reason_beside(tmp_path):
+    from brdfkit.io import UNDEFINED, atomic_write_json
+    path = tmp_path / "x.json"
+    atomic_write_json(str(path), {"slope": float("nan"), "t": float("inf"), "ok": 1.5,
+                                  "series": [{"slope": float("-inf")}]})
+    doc = json.loads(path.read_text(), parse_constant=_refuse_constant)
+    assert doc["slope"] is None and doc["t"] is None and doc["ok"] == 1.5
+    assert doc[UNDEFINED] == {"slope": "NaN", "t": "+inf"}
+    assert doc["series"][0] == {"slope": None, UNDEFINED: {"slope": "-inf"}}

@@ -284,17 +284,8 @@ def run_job(job, out):
 
 
 def atomic_write_json_compact(path, obj):
-    from ..io import atomic_write_text
-    atomic_write_text(path, json.dumps(obj, default=_jsonable))
-
-
-def _jsonable(x):
-    import numpy as np
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    return str(x)
+    from ..io import atomic_write_json
+    atomic_write_json(path, obj, indent=None)
 
 
 def _material(params):
