@@ -39,15 +39,61 @@ def plugin_record(path, base_dir=None, param="--import"):
             "sha256": hashlib.sha256(raw).hexdigest(), "source": source}
 
 
-def run_record(record, param="--import"):
-    """Run one plugin file's source now (in the current variant)."""
-    namespace = {"__name__": RUN_NAME, "__file__": record["path"], "__builtins__": __builtins__}
+#: ``{(variant, BSDF name): path}`` of the names users' plugin files registered here.
+_registered = {}
+
+
+def _taken(name):
+    """Whether ``name`` is already a plugin in this variant (brdfkit's, Mitsuba's, or one
+    registered by another file), and whose: None when it is free."""
+    import mitsuba as mi
+    import mitsuba_plugins
+    if name in mitsuba_plugins.PLUGINS:
+        return "brdfkit's own plugin"
     try:
-        exec(compile(record["source"], record["path"], "exec"), namespace)
+        mi.load_dict({"type": name})
+    except Exception as exc:            # loads only with parameters: it exists all the same
+        if "not found" in str(exc):
+            return None
+    return "a Mitsuba plugin"
+
+
+def run_record(record, param="--import"):
+    """Run one plugin file's source now (in the current variant).
+
+    A bad plugin is a :class:`ParameterError` naming the file: one that raises, one that
+    exits (``sys.exit``), and one that registers a BSDF under a name already taken
+    (``phong``, ``diffuse``: it would silently replace brdfkit's plugin, or be ignored in
+    favour of Mitsuba's); a name that a plugin file registered may be registered again."""
+    import mitsuba as mi
+    path = record["path"]
+    namespace = {"__name__": RUN_NAME, "__file__": path, "__builtins__": __builtins__}
+    register = mi.register_bsdf
+
+    def checked_register(name, constructor):
+        # a name a plugin file registered here before may be registered again (the
+        # same file edited, or run again from a test's folder): it is no one else's
+        clash = None if (mi.variant(), name) in _registered else _taken(name)
+        if clash:
+            raise ParameterError(param, path, f"a file that registers BSDFs under new names "
+                                              f"({name!r} is already {clash}; rename it)")
+        register(name, constructor)
+        _registered[mi.variant(), name] = path
+
+    mi.register_bsdf = checked_register
+    try:
+        exec(compile(record["source"], path, "exec"), namespace)
+    except ParameterError:
+        raise
+    except SystemExit as exc:
+        raise ParameterError(param, path, f"a file that runs without exiting (it called "
+                                          f"sys.exit({exc.code!r}))") from None
     except Exception as exc:
-        raise ParameterError(param, record["path"],
+        raise ParameterError(param, path,
                              f"a file that runs without error (it raised "
                              f"{type(exc).__name__}: {exc})") from None
+    finally:
+        mi.register_bsdf = register
 
 
 def ensure_imported(records, param="--import"):

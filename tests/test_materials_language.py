@@ -371,3 +371,22 @@ def test_a_material_spec_round_trips_through_resolve(files):
     m = resolve(files["two"] + "#metal")
     again = resolve(m.spec)
     assert again.spec == m.spec and again.kind == "roughconductor"
+
+
+@pytest.mark.parametrize("body, needle", [
+    ("import sys\nsys.exit(0)\n", "sys.exit(0)"),
+    ("import sys\nsys.exit(3)\n", "sys.exit(3)"),
+    ("import mitsuba as mi\nmi.register_bsdf('phong', lambda props: None)\n",
+     "'phong' is already brdfkit's own plugin"),
+    ("import mitsuba as mi\nmi.register_bsdf('diffuse', lambda props: None)\n",
+     "'diffuse' is already a Mitsuba plugin")])
+def test_a_plugin_file_that_exits_or_takes_a_name_is_exit_2_naming_it(tmp_path, capsys,
+                                                                      body, needle):
+    from brdfkit.cli import main
+    plugin = tmp_path / "bad_plugin.py"
+    plugin.write_text(body)
+    assert main(["check", "--import", str(plugin), "lambert"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad_plugin.py" in err[0] and needle in err[0], err
+    import mitsuba as mi                 # and nothing was replaced
+    assert type(mi.load_dict({"type": "phong"})).__name__ == "Phong"
