@@ -100,6 +100,9 @@ def _parse(path):
     if _material_slot(root) is None:
         raise ParameterError("--scene", path, f'a scene that declares <bsdf id="{MATERIAL_ID}">'
                              " (the material brdfkit replaces)")
+    if next(root.iter("sensor"), None) is None and next(root.iter("include"), None) is None:
+        raise ParameterError("--scene", path, "a scene with a <sensor> (the camera brdfkit "
+                             "renders from)")
     return root
 
 
@@ -121,7 +124,8 @@ def path_of(scene):
     ParameterError
         For an unknown name, a missing file, a file that is not well-formed XML
         (naming the parser's line and column, counted from 1), a root element
-        other than ``<scene>``, or a scene without ``<bsdf id="material">``.
+        other than ``<scene>``, a scene without ``<bsdf id="material">``, or one
+        without a ``<sensor>`` (unless it ``<include>``s files, which may hold it).
     """
     path = _resolve(scene)
     _parse(path)

@@ -288,24 +288,14 @@ def test_every_command_refuses_bad_materials_with_exit_2_and_one_line(command, f
     assert not (tmp_path / "never").exists()
 
 
-#: Bad forms whose problem is a parameter value: a report reports them as failed jobs (with
-#: the same message), as it does any material that does not load; the rest fail at load.
-PARAMETER_PROBLEMS = 2
-
-
 def test_a_report_spec_refuses_the_same_bad_materials(files, tmp_path):
-    for i, (material, needles) in enumerate(bad_forms(files)):
+    for material, needles in bad_forms(files):
         path = _write_spec(files, f"materials = [{json.dumps(material)}]\nchecks = "
                                   f'["finite"]\n', "bad.toml")
-        if 3 <= i < 3 + PARAMETER_PROBLEMS:
-            job = next(j for j in report_jobs.plan(load_spec(path)) if j["kind"] == "check")
-            result = report_jobs.run_job(job, str(tmp_path))
-            assert result["status"] == "failed"
-            message = result["error"]
-        else:
-            with pytest.raises(ParameterError) as info:
-                load_spec(path)
-            message = str(info.value)
+        # every form, parameter problems included, is refused when the spec is read
+        with pytest.raises(ParameterError) as info:
+            load_spec(path)
+        message = str(info.value)
         for needle in needles:
             assert needle in message, (material, needle, message)
 

@@ -114,13 +114,17 @@ def test_interrupted_run_resumes_to_the_same_results(local_run, tmp_path):
 
 @pytest.mark.slow
 def test_a_failing_job_is_reported_and_the_others_complete(tmp_path):
-    text = SMALL.replace('"lambert",', '"lambert", {name = "bad", bsdf = {type = "phong", '
-                         'exponent = -1}},')
+    """A material that loads (every material is loaded when the spec is read) but whose
+    sample raises: its jobs fail, the others complete."""
+    from test_report_faults import PLUGIN
+    (tmp_path / "plugin.py").write_text(PLUGIN)
+    text = 'plugins = ["plugin.py"]\n' + SMALL.replace(
+        '"lambert",', '"lambert", {name = "bad", bsdf = {type = "raising_bsdf"}},')
     out = str(tmp_path / "out")
     doc = run_report(load_spec(spec_file(tmp_path, text)), out=out, workers=2, progress=False)
     failed = {f["label"] for f in doc["failures"]}
     assert failed and all("bad" in label for label in failed)
-    assert any("exponent" in f["error"] for f in doc["failures"])
+    assert any("sample is not implemented" in f["error"] for f in doc["failures"])
     assert all(r["result"] == "pass" for r in doc["summary"] if r["material"] != "bad")
     html = open(os.path.join(out, "index.html")).read()
     assert "Failed jobs" in html and "Traceback" in html
@@ -233,3 +237,18 @@ def test_undefined_numbers_are_written_as_null_with_the_reason_beside(tmp_path):
     assert doc["slope"] is None and doc["t"] is None and doc["ok"] == 1.5
     assert doc[UNDEFINED] == {"slope": "NaN", "t": "+inf"}
     assert doc["series"][0] == {"slope": None, UNDEFINED: {"slope": "-inf"}}
+
+
+@pytest.mark.parametrize("text, key", [
+    ('materials = ["lambert", {name = "x", bsdf = {type = "phong", exponnt = 5}}]\n'
+     'scenes = ["furnace"]\nstudies = []\n', "materials"),
+    ('materials = ["lambert"]\nscenes = ["furnace"]\n'
+     '[studies.fit]\nreferences = ["nosuch"]\n', "studies.fit")])
+def test_every_material_a_spec_names_is_loaded_when_the_spec_is_read(tmp_path, text, key):
+    """A misspelt parameter or an unknown study material is a spec error (exit 2)
+    before any job, as `check` says for the same input; not a failed job (exit 3)."""
+    from brdfkit.errors import ParameterError
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ParameterError, match=key):
+        load_spec(str(path))

@@ -477,12 +477,13 @@ def test_a_bsdf_that_raises_fails_alone_in_check_render_and_report(tmp_path, cap
 @pytest.mark.slow
 def test_a_report_with_a_failed_job_exits_3_and_a_crash_is_not_exit_1(tmp_path, capsys,
                                                                       monkeypatch):
-    spec = write(tmp_path, "bad.toml", 'materials = [{name = "bad", bsdf = {type = "phong", '
-                 'exponent = -1}}]\nscenes = []\nchecks = ["finite"]\nstudies = []\n'
+    spec = write(tmp_path, "bad.toml", 'materials = [{name = "bad", bsdf = {type = '
+                 '"raising_bsdf"}}]\nscenes = []\nchecks = ["finite"]\nstudies = []\n'
                  '[render]\nreference = ""\n')
-    assert main(["report", spec, "--out", str(tmp_path / "o"), "--workers", "1"]) == 3
+    assert main(["report", spec, "--import", plugin_file(tmp_path), "--out",
+                 str(tmp_path / "o"), "--workers", "1"]) == 3
     err = [line for line in capsys.readouterr().err.splitlines() if "error" in line]
-    assert len(err) == 1 and "exponent" in err[0]
+    assert len(err) == 1 and "sample is not implemented" in err[0]
     import brdfkit.cli as cli
 
     def boom(args):

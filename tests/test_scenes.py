@@ -175,3 +175,16 @@ def test_interreflection_has_no_surface_but_the_material():
     (the point light is not visible, nothing else reflects)."""
     assert img("interreflection", lambert(0), spp=4).max() == 0
     assert img("interreflection", lambert(0.5), spp=4).max() > 0
+
+
+def test_a_scene_without_a_sensor_is_exit_2_before_anything_is_written(tmp_path, capsys):
+    from brdfkit.cli import main
+    scene = tmp_path / "camless.xml"
+    scene.write_text('<scene version="3.0.0"><bsdf type="diffuse" id="material"/>'
+                     '<shape type="sphere"><ref id="material"/></shape>'
+                     '<emitter type="constant"/></scene>')
+    out = tmp_path / "out"
+    assert main(["render", "--scene", str(scene), "--out", str(out), "lambert"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "<sensor>" in err[0] and "camless.xml" in err[0]
+    assert not out.exists() or not any(out.iterdir())

@@ -215,24 +215,36 @@ def _plugins(spec, base_dir, extra):
 
 
 def _probe(spec):
-    """Run the plugin files and check bare plugin names in this process (variant set),
-    so that a broken plugin file or an unknown name is a spec error, not a failure of
-    every job.  Skipped where the variant cannot start here (a remote Dask cluster may
-    have what this machine lacks): the jobs then report it."""
+    """Run the plugin files, check bare plugin names and load every material the spec
+    names (its materials, references and the studies' materials) in this process
+    (variant set), so that a broken plugin file, an unknown name or a misspelt
+    parameter is a spec error naming where it is written, not a failure of every job.
+    Skipped where the variant cannot start here (a remote Dask cluster may have what
+    this machine lacks): the jobs then report it."""
     from ..materials import check_bsdf_type
     from ..plugins import ensure_imported
+    from ..studies import module
     from .jobs import ensure_variant
-    bare = [m for m in spec["materials"] + [spec["render"]["reference"]] +
-            list(spec.get("references", {}).values()) if m is not None and m.plugin_name]
-    if not spec["plugins"] and not bare:
-        return
+    named = [("materials", m) for m in spec["materials"]]
+    named += [("render.reference", spec["render"]["reference"])]
+    named += [("references", m) for m in spec.get("references", {}).values()]
+    for study, settings in spec["studies"].items():
+        cfg = module(study).Config.from_settings(settings, spec["materials"],
+                                                 spec["seeds"][0], prefix=f"studies.{study}")
+        named += [(f"studies.{study}", m) for m in cfg.all_materials()]
+    named = [(key, m) for key, m in named if m is not None]
     try:
         ensure_variant(spec["variant"])
     except EnvironmentProblem:
         return
     ensure_imported(spec["plugins"], param="plugins")
-    for m in bare:
-        check_bsdf_type(m.spec["type"], m.name, plugin_name=True)
+    for key, m in named:
+        if m.plugin_name:
+            check_bsdf_type(m.spec["type"], m.name, plugin_name=True)
+        try:
+            m.load()
+        except ParameterError as exc:
+            raise ParameterError(key, m.name, exc.allowed) from None
 
 
 def _studies(spec, base_dir=None):
