@@ -130,15 +130,24 @@ def cmd_check(args):
         m.load()
     records = []
     width = max(len(m.name) for m in mats)
-    for m in mats:
-        records.append(check_material_alone(m, seed=args.seed, significance=args.significance,
-                                            tolerance=tolerance, strict=args.strict))
-        print(format_table(records[-1:], width, header=len(records) == 1), flush=True)
-    if args.json:
-        atomic_write_json(args.json, {"variant": args.variant, "seed": args.seed,
-                                      "significance": args.significance,
-                                      "tolerance": tolerance, "strict": args.strict,
-                                      "results": records})
+
+    def write_json(interrupted=False):
+        if args.json:
+            atomic_write_json(args.json, {"variant": args.variant, "seed": args.seed,
+                                          "significance": args.significance,
+                                          "tolerance": tolerance, "strict": args.strict,
+                                          "interrupted": interrupted, "results": records})
+    try:
+        for m in mats:
+            records.append(check_material_alone(m, seed=args.seed,
+                                                significance=args.significance,
+                                                tolerance=tolerance, strict=args.strict))
+            print(format_table(records[-1:], width, header=len(records) == 1), flush=True)
+    except KeyboardInterrupt:           # what finished is written, then exit 130
+        write_json(interrupted=True)
+        raise KeyboardInterrupt(f"{len(records)} of {len(mats)} materials checked"
+                                + (f"; their results are in {args.json}" if args.json else ""))
+    write_json()
     errors = [f"{r['material']} {name}: {c['error']}" for r in records
               for name, c in r["checks"].items() if c.get("verdict") == "error"]
     if errors:

@@ -34,3 +34,24 @@ def test_tolerance_moves_the_line_and_is_checked(capsys):
         assert main(["check", "--tolerance", bad, "lambert"]) == 2
         err = capsys.readouterr().err
         assert "--tolerance" in err and "Traceback" not in err
+
+
+def test_ctrl_c_during_check_writes_the_finished_materials_to_the_json(tmp_path, capsys,
+                                                                        monkeypatch):
+    """The README's promise: what finished is written (exit 130)."""
+    import brdfkit.check
+    real = brdfkit.check.check_material_alone
+    calls = []
+
+    def interrupted_on_the_second(m, **kwargs):
+        calls.append(m.name)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(m, **kwargs)
+    monkeypatch.setattr(brdfkit.check, "check_material_alone", interrupted_on_the_second)
+    out = tmp_path / "c.json"
+    assert main(["check", "--json", str(out), "lambert", "phong-brdf"]) == 130
+    doc = json.loads(out.read_text())
+    assert doc["interrupted"] is True
+    assert [r["material"] for r in doc["results"]] == ["lambert"]
+    assert "1 of 2 materials checked" in capsys.readouterr().err

@@ -171,3 +171,11 @@ def test_studies_that_need_a_jit_variant_refuse_a_scalar_one_with_exit_2(argv, c
     assert main([*argv[:2], "--variant", "scalar_rgb", *argv[2:]]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--variant" in err[0] and "JIT variant" in err[0]
+
+
+@pytest.mark.parametrize("argv", [["study", "fit"],
+                                  ["study", "select", "--scene", "furnace", "--tolerance", "2"]])
+def test_a_delta_only_reference_is_exit_2_saying_it_has_no_lobe(argv, capsys):
+    assert main([*argv, '{"type": "conductor"}']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "only delta components" in err[0] and "references" in err[0]

@@ -174,6 +174,17 @@ def check_int(p, field, value, lo, hi=None):
                              else f"an integer in [{lo}, {hi}]")
 
 
+def require_lobe(field, material):
+    """ParameterError naming ``field`` when ``material`` (loaded now) has only delta
+    components: a mirror or a smooth dielectric has no lobe to fit or tabulate."""
+    import mitsuba as mi
+    flags = int(material.load().m_flags)
+    if flags & int(mi.BSDFFlags.Delta) and not flags & int(mi.BSDFFlags.Smooth):
+        raise ParameterError(field, material.name, "a BSDF with a lobe (this one has only "
+                                                   "delta components: no lobe to fit or "
+                                                   "tabulate)")
+
+
 def check_scene(p, field, scene):
     """ParameterError naming ``field`` unless ``scene`` is a scene name or file."""
     from ..scenes import path_of

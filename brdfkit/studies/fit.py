@@ -13,7 +13,7 @@ from .. import models
 from ..errors import ParameterError
 from ..materials import Material
 from ..render import MAX_SPP, RES_RANGE
-from .base import StudyConfig, check_int, check_scene
+from .base import StudyConfig, check_int, check_scene, require_lobe
 
 # The fits themselves, also importable from here (the study's public names):
 from .fit_brdf import _Layout, fit_model, fit_one, fitted_spec, walter_mirror_exponent
@@ -136,6 +136,8 @@ def run(config):
     A ParameterError about the model (an unknown name) is bad input, not a reference's
     failure: it is raised."""
     config.check()
+    for r in config.references:
+        require_lobe("references", r)
     references, max_theta, fit_kd, seed = (config.references, config.max_theta,
                                            config.fit_kd, config.seed)
     scenes_ = scene_list(config.scene)

@@ -93,7 +93,7 @@ from ..render import MAX_SPP, RES_RANGE, render
 from ..validate import energy, query
 from . import cost
 from . import fit as _fit
-from .base import StudyConfig, check_int, check_scene
+from .base import StudyConfig, check_int, check_scene, require_lobe
 
 #: The study needs a vectorised (JIT) variant: it queries the BSDFs in Dr.Jit
 #: arrays to merge equal candidates and fit them.
@@ -399,6 +399,8 @@ def run(config):
     A reference whose candidates cannot be made (a fit raises), or a candidate whose
     render raises, fails alone: listed in ``errors``."""
     config.check()
+    for r in config.references:
+        require_lobe("references", r)
     res, spp, seed = config.res, config.reference_spp, config.seed
     prepared, errors = [], []
     for ref in config.references:
