@@ -39,13 +39,13 @@ def plugin_record(path, base_dir=None, param="--import"):
             "sha256": hashlib.sha256(raw).hexdigest(), "source": source}
 
 
-#: ``{(variant, BSDF name): path}`` of the names users' plugin files registered here.
-_registered = {}
+#: ``(variant, BSDF name)`` of every name users' plugin files registered in this process.
+_registered = set()
 
 
 def _taken(name):
-    """Whether ``name`` is already a plugin in this variant (brdfkit's, Mitsuba's, or one
-    registered by another file), and whose: None when it is free."""
+    """Whose plugin ``name`` already is in this variant (brdfkit's or Mitsuba's), or None
+    when it is free."""
     import mitsuba as mi
     import mitsuba_plugins
     if name in mitsuba_plugins.PLUGINS:
@@ -78,7 +78,7 @@ def run_record(record, param="--import"):
             raise ParameterError(param, path, f"a file that registers BSDFs under new names "
                                               f"({name!r} is already {clash}; rename it)")
         register(name, constructor)
-        _registered[mi.variant(), name] = path
+        _registered.add((mi.variant(), name))
 
     mi.register_bsdf = checked_register
     try:

@@ -161,12 +161,13 @@ def figures_html(files):
     return f'<div class="figs">{figs}</div>'
 
 
-def error_box(what, exc=None):
-    """A visible box saying that ``what`` could not be drawn, with the traceback."""
-    tb = traceback.format_exc() if exc is not None else ""
-    msg = f"{type(exc).__name__}: {exc}" if exc is not None else ""
-    return (f'<div class="drawerror"><b>{esc(what)} could not be drawn</b>: {esc(msg)}'
-            f'<pre>{esc(tb)}</pre></div>')
+def error_box(what, exc=None, message=None, tb=None):
+    """A visible box saying that ``what`` could not be drawn, with the traceback: of the
+    exception being handled (``exc``), or as given (``message``, ``tb``)."""
+    if exc is not None:
+        tb, message = traceback.format_exc(), f"{type(exc).__name__}: {exc}"
+    return (f'<div class="drawerror"><b>{esc(what)} could not be drawn</b>: '
+            f'{esc(message or "")}<pre>{esc(tb or "")}</pre></div>')
 
 
 class _Figures:
@@ -199,8 +200,7 @@ class _Figures:
         for i, (count, error, tb) in enumerate(outcomes):
             rel, _, caption = self.tasks[i]
             if error is not None:
-                html[i] = (f'<figure><div class="drawerror"><b>{esc(caption)} could not be '
-                           f'drawn</b>: {esc(error)}<pre>{esc(tb)}</pre></div></figure>')
+                html[i] = f"<figure>{error_box(caption, message=error, tb=tb)}</figure>"
                 continue
             self.written.add(os.path.normpath(rel))
             mark = (f'<br><span class="nonfinite">{count} NaN/inf/missing values (marked)'

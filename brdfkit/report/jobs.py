@@ -66,12 +66,10 @@ def _study_settings(params):
     return {"scenes": params["scenes"], **settings} if "scenes" in params else settings
 
 
-def _study_scene_texts(mod, params, spec):
+def _study_scene_texts(cfg):
     """``{scene: XML text}`` of the scenes a study's configuration renders (its
     ``scene`` and ``scenes`` fields, defaults included), so that an edited scene file
     changes the study job's hash as it does a render's."""
-    cfg = mod.Config.from_settings(_study_settings(params), spec["materials"],
-                                   params["seed"], prefix=f"studies.{params['study']}")
     names = []
     for field in ("scene", "scenes"):
         value = getattr(cfg, field, None)
@@ -142,12 +140,13 @@ def plan(spec):
         # A study with a `scenes` setting that its table leaves out runs the report's.
         if "scenes" in module(study).Config.__dataclass_fields__ and "scenes" not in settings:
             params["scenes"] = list(spec["scenes"])
-        params["scene_texts"] = _study_scene_texts(module(study), params, spec)
+        cfg = _study_config(params, spec["materials"])
+        params["scene_texts"] = _study_scene_texts(cfg)
         # A study that splits into parts (``parts``/``run_part``/``merge``) runs each part
         # as its own job, in parallel; the study job merges them and draws the figures.
         deps = []
         if hasattr(module(study), "parts"):
-            for part in module(study).parts(_study_config(params, spec["materials"])):
+            for part in module(study).parts(cfg):
                 job = job_("part", f"study {study}: {part['label']}", {**params, "part": part})
                 jobs.append(job)
                 deps.append(job["hash"])
@@ -158,9 +157,7 @@ def plan(spec):
 def _study_config(params, materials=None):
     """The configuration a study job (or one of its parts) runs."""
     from ..studies import module
-    from ..materials import Material
-    mats = materials if materials is not None else \
-        [Material(m["name"], m["spec"]) for m in params["materials"]]
+    mats = materials if materials is not None else [_material(m) for m in params["materials"]]
     return module(params["study"]).Config.from_settings(
         _study_settings(params), mats, params["seed"], prefix=f"studies.{params['study']}")
 

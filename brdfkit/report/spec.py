@@ -214,34 +214,30 @@ def _plugins(spec, base_dir, extra):
     return out
 
 
-def _probe(spec):
+def _probe(spec, study_materials=()):
     """Run the plugin files, check bare plugin names and load every material the spec
     names (its materials, references and the studies' materials) in this process
     (variant set), so that a broken plugin file, an unknown name or a misspelt
     parameter is a spec error naming where it is written, not a failure of every job.
+    ``study_materials``: ``(key, Material)`` pairs, as :func:`_studies` returns them.
     Skipped where the variant cannot start here (a remote Dask cluster may have what
     this machine lacks): the jobs then report it."""
     from ..materials import check_bsdf_type
     from ..plugins import ensure_imported
-    from ..studies import module
     from .jobs import ensure_variant
     named = [("materials", m) for m in spec["materials"]]
     named += [("render.reference", spec["render"]["reference"])]
     named += [("references", m) for m in spec.get("references", {}).values()]
-    for study, settings in spec["studies"].items():
-        cfg = module(study).Config.from_settings(settings, spec["materials"],
-                                                 spec["seeds"][0], prefix=f"studies.{study}")
-        named += [(f"studies.{study}", m) for m in cfg.all_materials()]
-    named = [(key, m) for key, m in named if m is not None]
+    named = [(key, m) for key, m in named + list(study_materials) if m is not None]
     try:
         ensure_variant(spec["variant"])
     except EnvironmentProblem:
         return
     ensure_imported(spec["plugins"], param="plugins")
     for key, m in named:
-        if m.plugin_name:
-            check_bsdf_type(m.spec["type"], m.name, plugin_name=True)
         try:
+            if m.plugin_name:
+                check_bsdf_type(m.spec["type"], m.name, plugin_name=True)
             m.load()
         except ParameterError as exc:
             raise ParameterError(key, m.name, exc.allowed) from None
@@ -251,7 +247,8 @@ def _studies(spec, base_dir=None):
     """Normalise ``studies`` to ``{name: settings}`` and check every study's settings by
     building its ``Config`` against the spec's materials (a bad value is a spec error
     naming ``studies.NAME.key``, before any work).  Material settings are stored as
-    self-contained ``{name, bsdf}`` tables, so that jobs resolve them anywhere."""
+    self-contained ``{name, bsdf}`` tables, so that jobs resolve them anywhere.  Returns
+    the studies' materials as ``(key, Material)`` pairs, for :func:`_probe` to load."""
     from ..studies import NAMES, module
     given = spec["studies"]
     if isinstance(given, list):
@@ -262,7 +259,7 @@ def _studies(spec, base_dir=None):
     elif not isinstance(given, dict):
         raise ParameterError("studies", given, "a list of study names or [studies.NAME] "
                                                "tables of settings")
-    out = {}
+    out, materials = {}, []
     for name, settings in given.items():
         if name not in NAMES:
             raise ParameterError("studies", name, "names from " + ", ".join(NAMES))
@@ -271,7 +268,9 @@ def _studies(spec, base_dir=None):
         cfg = module(name).Config.from_settings(settings, spec["materials"], spec["seeds"][0],
                                                 prefix=f"studies.{name}", base_dir=base_dir)
         out[name] = cfg.portable_settings(settings)
+        materials += [(f"studies.{name}", m) for m in cfg.all_materials()]
     spec["studies"] = out
+    return materials
 
 
 def check_name(name):
@@ -405,7 +404,7 @@ def _validate(spec, base_dir=None, extra_plugins=(), default_xfail=None, default
     for c in spec["checks"]:
         if c not in CHECKS:
             raise ParameterError("checks", c, "names from " + ", ".join(CHECKS))
-    _studies(spec, base_dir)
+    study_materials = _studies(spec, base_dir)
     r = spec["render"]
     if not isinstance(r["spp"], int) or not 1 <= r["spp"] <= MAX_SPP:
         raise ParameterError("render.spp", r["spp"], f"an integer in [1, {MAX_SPP}]")
@@ -422,7 +421,7 @@ def _validate(spec, base_dir=None, extra_plugins=(), default_xfail=None, default
     sig = spec["tolerances"]["significance"]
     if not isinstance(sig, (int, float)) or not 0 < sig < 1:
         raise ParameterError("tolerances.significance", sig, "a probability in (0, 1)")
-    _probe(spec)
+    _probe(spec, study_materials)
 
 
 def _built_variants():

@@ -324,9 +324,9 @@ def energy(bsdf, angles=None, samples=1 << 16, seed=0, significance=0.01, mode=M
         low = np.minimum(np.where(np.isnan(quad[a]), np.inf, quad[a] + qerr[a]),
                          mc[a] + z_one * se[a] + 1e-6)
         lowest = float(np.min(np.where(np.isnan(quad[a]), mc[a], np.minimum(quad[a], mc[a]))))
-        f_neg = finding(bool((low < 0).any()), max(-lowest, 0.0), tol, kind="negative",
-                        theta_deg=theta)
-        rows[-1]["negative"] = bool((low < 0).any())
+        negative = bool((low < 0).any())
+        f_neg = finding(negative, max(-lowest, 0.0), tol, kind="negative", theta_deg=theta)
+        rows[-1]["negative"] = negative
         rows[-1]["verdict"] = worst([f_ex["verdict"], f_dis["verdict"], f_neg["verdict"]])
         findings += [f_ex, f_dis, f_neg]
     verdict = worst(f["verdict"] for f in findings)

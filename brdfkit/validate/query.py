@@ -62,12 +62,12 @@ def to_jit(cls, x):
     """A flat Dr.Jit array of type ``cls`` (mi.Float, mi.Float64, mi.UInt32, ...) holding
     a fresh 64-byte-aligned copy of the numpy data ``x``.
 
-    Every numpy array goes into Dr.Jit through here.  Dr.Jit maps contiguous numpy
-    memory without copying it, and compiles each kernel for the alignment of the
-    memory it reads: arrays that numpy happened to allocate at other alignments make
-    the same kernel compile again (one variant per combination of aligned inputs, at
-    tens of milliseconds each), and a later write into a mapped numpy array would
-    change values Dr.Jit has not computed with yet.
+    Every numpy array the validator gives Dr.Jit goes through here.  Dr.Jit maps
+    contiguous numpy memory without copying it, and compiles each kernel for the
+    alignment of the memory it reads: arrays that numpy happened to allocate at other
+    alignments make the same kernel compile again (one variant per combination of
+    aligned inputs, at tens of milliseconds each), and a later write into a mapped
+    numpy array would change values Dr.Jit has not computed with yet.
     """
     dtype = np.dtype(_DTYPES[dr.type_v(cls)])
     x = np.asarray(x)
