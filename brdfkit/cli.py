@@ -220,7 +220,7 @@ def cmd_report(args):
     out = check_output_dir(args.out or os.path.join("reports", spec["name"]), "--out")
     t0 = time.perf_counter()
     doc = run_report(spec, out=out, executor=args.executor, scheduler=args.scheduler,
-                     workers=args.workers, wait=args.wait)
+                     workers=args.workers, wait=args.wait, force=args.force)
     jobs = doc["run"]["jobs"]
     counts = doc["counts"]
     shown = ", ".join(f"{counts.get(r, 0)} {r}" for r in ("pass", "warn", "FAIL", "xfail",
@@ -409,6 +409,10 @@ def build_parser():
     p.add_argument("--wait", action="store_true",
                    help="if another run is writing the same folder, wait for it to finish "
                         "(default: exit 2 at once, naming its pid)")
+    p.add_argument("--force", action="store_true",
+                   help="write into an --out folder that holds files and is not a brdfkit "
+                        "report (refused by default); brdfkit still removes only files "
+                        "it wrote")
     _add_import(p)
     p.set_defaults(func=cmd_report)
 

@@ -5,7 +5,7 @@ Output layout under ``out``::
     <material>/image.exr, image.png, render.json   one folder per material
     panel.png                                      labelled side-by-side panel
     reference/image.exr, image.png, render.json    with --reference (a converged render)
-    <material>/difference.png                      false-colour CIEDE2000 map, colour bar
+    <material>/difference.png                      CIEDE2000 map (fixed scale 0-10)
     comparison.json                                settings, timings and metrics
 """
 
@@ -47,14 +47,20 @@ def check_distinct_names(materials, param="materials"):
         seen[key] = m.name
 
 
-def compare_to_reference(image, ref, label, folder):
-    """Metrics of ``image`` against ``ref``; writes ``folder/difference.png``."""
-    de = None
-    if np.isfinite(image).all() and np.isfinite(ref).all():
-        de = _metrics.delta_e2000_map(image, ref)     # once, for the figure and the metrics
-    fig, _ = plots.difference(image, ref, label, err=de)
-    plots.save(fig, os.path.join(folder, "difference.png"))
-    return _metrics.compare(image, ref, delta_e_map=de)
+def compare_to_reference(image, ref, label, folder, mask=None):
+    """Metrics of ``image`` against ``ref`` over the pixels of ``mask`` (where the
+    material is seen, :func:`brdfkit.render.material_mask`; all pixels when None);
+    writes ``folder/difference.png``, the ΔE2000 map on the fixed scale of
+    :func:`brdfkit.plots.difference_image`."""
+    image, ref = np.asarray(image, np.float64), np.asarray(ref, np.float64)
+    bad = ~(np.isfinite(image).all(axis=-1) & np.isfinite(ref).all(axis=-1))
+    de = _metrics.delta_e2000_map(np.where(bad[..., None], 0.0, image),
+                                  np.where(bad[..., None], 0.0, ref), mask)
+    plots.save_image(plots.difference_image(np.where(bad, np.nan, de), mask, label),
+                     os.path.join(folder, "difference.png"))
+    if bad.any():       # a metric of an image with NaN is NaN: said, not hidden
+        de = None
+    return _metrics.compare(image, ref, delta_e_map=de, mask=mask)
 
 
 #: Names in a comparison folder that a material's folder must not take.
@@ -131,7 +137,7 @@ def run_comparison(scene, mats, out, spp=64, res=128, seed=0, reference_material
                 try:
                     rec["metrics"] = compare_to_reference(
                         r.image, ref_img, f"{r.material} vs {reference_material.name}",
-                        os.path.join(out, rec["folder"]))
+                        os.path.join(out, rec["folder"]), mask=r.mask)
                 except Exception as exc:
                     rec.update({k: v for k, v in _error_record(
                         Material(rec["material"], rec["bsdf"]), rec["folder"], exc).items()

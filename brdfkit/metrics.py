@@ -1,6 +1,9 @@
 """Image metrics between a test image and a reference, both linear sRGB (H, W, 3).
 
-Dispatched by name through :data:`METRICS`; :func:`compare` computes them all.
+Dispatched by name through :data:`METRICS`; :func:`compare` computes them all.  Each
+takes a ``mask``: the fraction (H, W) of each pixel where the material is seen
+(:func:`brdfkit.render.material_mask`); its statistics are then over those pixels,
+each weighted by its fraction, never over background that both images share.
 
 ``relmse``
     mean over pixels and channels of (x - r)^2 / (r^2 + eps), eps = 1e-2: the
@@ -41,19 +44,57 @@ def _check(test, ref):
     return test, ref
 
 
-def relmse(test, ref):
-    """Relative MSE.
+def weights(mask, shape):
+    """Per-pixel weights (H, W) from ``mask`` (the fraction of each pixel where the
+    material is seen, :func:`brdfkit.render.material_mask`), or None for every pixel
+    alike.  A mask where the material is seen nowhere is refused: an error over
+    nothing is not a number."""
+    if mask is None:
+        return None
+    w = np.asarray(mask, np.float64)
+    if w.shape != tuple(shape[:2]):
+        raise ValueError(f"the mask must be (H, W) = {tuple(shape[:2])}; got {w.shape}")
+    w = np.where(np.isfinite(w), np.clip(w, 0.0, 1.0), 0.0)
+    if not w.sum() > 0:
+        raise ValueError("the material is seen in no pixel of the image (empty mask)")
+    return w
+
+
+def mean(values, w=None):
+    """Mean of per-pixel ``values`` (H, W), weighted by ``w`` (:func:`weights`)."""
+    values = np.asarray(values, np.float64)
+    return float(np.mean(values) if w is None else np.sum(values * w) / np.sum(w))
+
+
+def percentile(values, q, w=None):
+    """The ``q``-th percentile of per-pixel ``values``, each pixel counted with its
+    weight ``w`` (the smallest value whose cumulative weight reaches q %).
+
+    >>> percentile(np.array([[1.0, 2.0], [3.0, 4.0]]), 50, np.array([[1, 1], [0, 0]]))
+    1.0
+    """
+    values = np.asarray(values, np.float64)
+    if w is None:
+        return float(np.percentile(values, q))
+    order = np.argsort(values, axis=None)
+    v, cw = values.ravel()[order], np.cumsum(np.asarray(w, np.float64).ravel()[order])
+    return float(v[min(np.searchsorted(cw, q / 100 * cw[-1]), len(v) - 1)])
+
+
+def relmse(test, ref, mask=None):
+    """Relative MSE (over the pixels of ``mask``, all by default).
 
     >>> r = np.ones((2, 2, 3)); relmse(r, r)
     0.0
     """
     test, ref = _check(test, ref)
-    return float(np.mean((test - ref) ** 2 / (ref ** 2 + RELMSE_EPS)))
+    return mean(np.mean((test - ref) ** 2 / (ref ** 2 + RELMSE_EPS), axis=-1),
+                weights(mask, ref.shape))
 
 
-def rmse(test, ref):
+def rmse(test, ref, mask=None):
     test, ref = _check(test, ref)
-    return float(np.sqrt(np.mean((test - ref) ** 2)))
+    return float(np.sqrt(mean(np.mean((test - ref) ** 2, axis=-1), weights(mask, ref.shape))))
 
 
 #: Linear sRGB to CIE XYZ (IEC 61966-2-1, D65), and the D65 white (CIE 1931 2 degree
@@ -117,52 +158,92 @@ def delta_e2000(lab1, lab2):
     return np.sqrt(np.maximum(x * x + y * y + z * z + r_t * y * z, 0.0))
 
 
-def _exposure(ref):
+def _exposure(ref, w=None):
     y = np.clip(ref, 0, None) @ SRGB_TO_XYZ[1]
-    p = float(np.percentile(y, 99))
+    p = percentile(y, 99, w)
     return 1.0 / p if p > 0 else 1.0
 
 
-def delta_e2000_map(test, ref):
-    """Per-pixel CIEDE2000 between two linear sRGB images (H, W)."""
+def delta_e2000_map(test, ref, mask=None):
+    """Per-pixel CIEDE2000 between two linear sRGB images (H, W), both scaled so that
+    the reference's 99th-percentile luminance over ``mask`` maps to Y = 1."""
     test, ref = _check(test, ref)
-    k = _exposure(ref)
+    k = _exposure(ref, weights(mask, ref.shape))
     return delta_e2000(srgb_to_lab(np.clip(test, 0, None) * k),
                        srgb_to_lab(np.clip(ref, 0, None) * k))
 
 
-def delta_e2000_mean(test, ref):
-    return float(np.mean(delta_e2000_map(test, ref)))
+def delta_e2000_mean(test, ref, mask=None):
+    return mean(delta_e2000_map(test, ref, mask), weights(mask, np.shape(ref)))
 
 
-def delta_e2000_p95(test, ref):
-    return float(np.percentile(delta_e2000_map(test, ref), 95))
+def delta_e2000_p95(test, ref, mask=None):
+    return percentile(delta_e2000_map(test, ref, mask), 95, weights(mask, np.shape(ref)))
 
 
-def flip(test, ref):
-    """Mean HDR-FLIP error in [0, 1]."""
+def _aces_x(t=0.85):
+    """The linear value that HDR-FLIP's ACES tone mapper maps to ``t`` (its exposure
+    bounds use t = 0.85: Andersson et al. 2021, section 4, and
+    ``compute_exposure_params`` of NVIDIA's FLIP)."""
+    k0, k1, k2 = 0.6 * 0.6 * 2.51, 0.6 * 0.03, 0.0
+    k3, k4, k5 = 0.6 * 0.6 * 2.43, 0.6 * 0.59, 0.14
+    c0 = (k1 - k4 * t) / (k0 - k3 * t)
+    c1 = (k2 - k5 * t) / (k0 - k3 * t)
+    return -0.5 * c0 + np.sqrt((0.5 * c0) ** 2 - c1)
+
+
+def flip_exposures(ref, w=None):
+    """HDR-FLIP's (start, stop, count) of exposures, from the reference's luminance
+    over the pixels of ``w``: start = log2(x / max Y), stop = log2(x / median Y),
+    count = max(2, ceil(stop - start)), as FLIP computes them over the whole image.
+    Over the whole image a black background makes the median 0 and the range some
+    24 stops (24 LDR-FLIP evaluations); over the object it is the object's range."""
+    y = np.clip(ref, 0, None) @ np.array([0.2126, 0.7152, 0.0722])
+    if w is None:       # FLIP's median: the element at n / 2 of the sorted values
+        hi, lo = float(np.max(y)), float(np.partition(y.ravel(), y.size // 2)[y.size // 2])
+    else:
+        hi, lo = float(np.max(np.where(w > 0, y, 0))), percentile(y, 50, w)
+    if not hi > 0:
+        return 0.0, 0.0, 2
+    x = _aces_x()
+    start = float(np.log2(x / hi))
+    stop = float(np.log2(x / lo)) if lo > 0 else start + 24.0
+    stop = max(stop, start)
+    return start, stop, int(max(2, np.ceil(stop - start)))
+
+
+def flip(test, ref, mask=None):
+    """Mean HDR-FLIP error in [0, 1] over the pixels of ``mask`` (all by default), its
+    exposure range from the reference's luminance there (:func:`flip_exposures`)."""
     import flip_evaluator
     test, ref = _check(test, ref)
-    _, mean, _ = flip_evaluator.evaluate(np.clip(ref, 0, None).astype(np.float32),
-                                         np.clip(test, 0, None).astype(np.float32), "HDR",
-                                         applyMagma=False)
-    return float(mean)
+    w = weights(mask, ref.shape)
+    params = {}
+    if w is not None:
+        start, stop, count = flip_exposures(ref, w)
+        params = {"startExposure": start, "stopExposure": stop, "numExposures": count}
+    err, _, _ = flip_evaluator.evaluate(np.clip(ref, 0, None).astype(np.float32),
+                                        np.clip(test, 0, None).astype(np.float32), "HDR",
+                                        applyMagma=False, parameters=params)
+    return mean(np.asarray(err, np.float64).reshape(ref.shape[:2]), w)
 
 
 METRICS = {"relmse": relmse, "rmse": rmse, "delta_e2000_mean": delta_e2000_mean,
            "delta_e2000_p95": delta_e2000_p95, "flip": flip}
 
 
-def compare(test, ref, metrics=tuple(METRICS), delta_e_map=None):
-    """``{metric name: value}`` for ``test`` against ``ref``.  The CIEDE2000 map is
-    computed once for both of its statistics (or given, as ``delta_e_map``)."""
+def compare(test, ref, metrics=tuple(METRICS), delta_e_map=None, mask=None):
+    """``{metric name: value}`` for ``test`` against ``ref``, over the pixels of
+    ``mask`` (all by default).  The CIEDE2000 map is computed once for both of its
+    statistics (or given, as ``delta_e_map``, computed with the same mask)."""
     out = {}
+    w = weights(mask, np.shape(ref))
     for name in metrics:
         if name in ("delta_e2000_mean", "delta_e2000_p95"):
             if delta_e_map is None:
-                delta_e_map = delta_e2000_map(test, ref)
-            out[name] = float(np.mean(delta_e_map) if name.endswith("mean")
-                              else np.percentile(delta_e_map, 95))
+                delta_e_map = delta_e2000_map(test, ref, mask)
+            out[name] = (mean(delta_e_map, w) if name.endswith("mean")
+                         else percentile(delta_e_map, 95, w))
         else:
-            out[name] = METRICS[name](test, ref)
+            out[name] = METRICS[name](test, ref, mask=mask)
     return out

@@ -93,37 +93,59 @@ def _image_cmap(name):
     return plt.get_cmap(name).with_extremes(bad=BAD_COLOUR)
 
 
-def difference(image, ref, label, metric="delta_e2000", err=None):
-    """False-colour |difference| to the reference with a colour bar (non-finite
-    pixels magenta, counted).
+#: The ΔE2000 scale of every difference map: 0 (black) to this value (white-yellow)
+#: and above.  One fixed scale, so that maps side by side (a page's row, two
+#: reports) compare at a glance: 2 is about the tolerance, 10 a plainly different colour.
+DELTA_E_SCALE = 10.0
+#: Colour of pixels where the material is not seen (outside the comparison's mask).
+OUTSIDE_COLOUR = (200, 200, 200)
 
-    ``metric`` is ``"delta_e2000"`` (per-pixel CIEDE2000) or ``"abs"`` (mean
-    absolute linear difference over channels); ``err``, the map already computed.
-    """
-    image, ref = np.asarray(image, float), np.asarray(ref, float)
-    bad = ~(np.isfinite(image).all(axis=-1) & np.isfinite(ref).all(axis=-1))
-    unit = "ΔE2000" if metric == "delta_e2000" else "|Δ| (linear)"
-    if err is not None:
-        err = np.asarray(err, float)
-    elif metric == "delta_e2000":
-        try:
-            from .metrics import delta_e2000_map
-            err = np.asarray(delta_e2000_map(np.where(bad[..., None], 0.0, image),
-                                             np.where(bad[..., None], 0.0, ref)), float)
-        except Exception:
-            err = None
-    if err is None:
-        err = np.abs(image - ref).mean(axis=-1)
-    err = np.where(bad | ~np.isfinite(err), np.nan, err)
-    fig, ax = plt.subplots(figsize=(3.2, 2.8))
-    fin = err[np.isfinite(err)]
-    vmax = max(float(np.percentile(fin, 99.5)), 1e-6) if fin.size else 1.0
-    im = ax.imshow(np.ma.masked_invalid(err), cmap=_image_cmap("magma"), vmin=0, vmax=vmax)
-    ax.axis("off")
-    ax.set_title(label, fontsize=8)
-    fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label=unit)
-    _note(fig, ax, int((~np.isfinite(err)).sum()), err.size, "pixels")
-    return fig, ax
+
+def _magma_lut():
+    return np.round(plt.get_cmap("magma")(np.linspace(0, 1, 256))[:, :3] * 255).astype(np.uint8)
+
+
+def difference_image(err, mask=None, label=None, scale=DELTA_E_SCALE):
+    """A false-colour map (uint8 RGB) of the per-pixel ΔE2000 ``err`` (H, W) on the
+    fixed scale [0, ``scale``] (magma), with a labelled colour bar under it and
+    ``label`` over it: pixels outside ``mask`` (where the material is not seen) light
+    grey, non-finite ones magenta.  Drawn directly (no matplotlib figure: a report
+    draws one per render), magnified to at least 256 pixels across."""
+    from PIL import Image, ImageDraw, ImageFont
+    err = np.asarray(err, np.float64)
+    h, w = err.shape
+    lut = _magma_lut()
+    idx = np.clip(np.nan_to_num(err / scale, nan=0.0, posinf=1.0) * 255, 0, 255)
+    rgb = lut[np.round(idx).astype(int)]
+    if mask is not None:
+        rgb[~(np.asarray(mask) > 0)] = OUTSIDE_COLOUR
+    rgb[~np.isfinite(err)] = (255, 0, 255)
+    k = max(1, math.ceil(256 / w))
+    rgb = np.repeat(np.repeat(rgb, k, axis=0), k, axis=1)
+    font = ImageFont.truetype(matplotlib.font_manager.findfont("DejaVu Sans"), 11)
+    top, bar, below = (16 if label else 2), 10, 16
+    canvas = Image.new("RGB", (w * k + 8, top + h * k + 4 + bar + below), "white")
+    canvas.paste(Image.fromarray(rgb), (4, top))
+    y0 = top + h * k + 4
+    ramp = lut[np.linspace(0, 255, w * k).astype(int)][None].repeat(bar, axis=0)
+    canvas.paste(Image.fromarray(np.ascontiguousarray(ramp)), (4, y0))
+    draw = ImageDraw.Draw(canvas)
+    if label:
+        draw.text((4, 1), str(label)[:60], fill="black", font=font)
+    draw.text((4, y0 + bar + 1), "0", fill="black", font=font)
+    draw.text((4 + w * k // 2, y0 + bar + 1), f"{scale / 2:g}", fill="black", font=font,
+              anchor="ma")
+    draw.text((4 + w * k, y0 + bar + 1), f"≥ {scale:g} ΔE2000", fill="black", font=font,
+              anchor="ra")
+    return np.asarray(canvas)
+
+
+def save_image(rgb, path):
+    """Write an 8-bit RGB array as a PNG, atomically."""
+    from PIL import Image
+    with atomic_path(path) as tmp:
+        Image.fromarray(np.asarray(rgb, np.uint8)).save(tmp, format="PNG")
+    return path
 
 
 def lobe_slices(profile, title):

@@ -15,6 +15,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 
@@ -48,6 +49,9 @@ class RenderResult:
     seconds: float
     compile_seconds: float
     extra: dict = field(default_factory=dict)
+    #: The fraction (H, W) of each pixel where the material is seen
+    #: (:func:`material_mask`), or None where it is not known.
+    mask: Optional[np.ndarray] = None
 
     def record(self):
         return {"scene": self.scene, "material": self.material, "spp": self.spp,
@@ -78,6 +82,54 @@ def pass_size(spp, res, height=None):
                 if c <= limit:
                     best = max(best, c)
     return best
+
+
+#: Sub-pixel rays per axis of :func:`material_mask` (coverage in steps of 1/16).
+MASK_RAYS = 4
+
+
+def material_mask(scene, n=MASK_RAYS):
+    """The fraction (H, W) of each pixel of the scene's first sensor where the material
+    under study is seen: n x n stratified rays per pixel through the sensor, a pixel
+    counting the rays whose first hit is a shape whose BSDF is the scene's
+    ``material`` (the object and, in ``interreflection``, the ground it lies on).
+
+    Comparisons are taken over these pixels (:mod:`brdfkit.metrics`): background,
+    identical in both renders, would dilute every mean.  Read from Mitsuba's own ray
+    intersection, so that it is the geometry the render sees.
+    """
+    import drjit as dr
+    import mitsuba as mi
+    sensor = scene.sensors()[0]
+    w, h = (int(v) for v in sensor.film().crop_size())
+    shapes = [s for s in scene.shapes()
+              if s.bsdf() is not None and s.bsdf().id() == scenes.MATERIAL_ID]
+    if not dr.is_jit_v(mi.Float):     # scalar variants (debug only): one ray per pixel
+        return _material_mask_scalar(scene, sensor, w, h)
+    idx = dr.arange(mi.UInt32, w * h * n * n)
+    pix, sub = idx // (n * n), idx % (n * n)
+    x = (mi.Float(pix % w) + (mi.Float(sub % n) + 0.5) / n) / w
+    y = (mi.Float(pix // w) + (mi.Float(sub // n) + 0.5) / n) / h
+    ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(x, y), mi.Point2f(0.5))
+    si = scene.ray_intersect(ray)
+    hit = mi.Bool(False)
+    for s in shapes:
+        hit |= si.is_valid() & (si.shape == dr.opaque(mi.ShapePtr, s))
+    cover = dr.block_sum(dr.select(hit, 1.0, 0.0), n * n) / (n * n)
+    return np.array(cover, dtype=np.float32).reshape(h, w)
+
+
+def _material_mask_scalar(scene, sensor, w, h):
+    import mitsuba as mi
+    out = np.zeros((h, w), np.float32)
+    for j in range(h):
+        for i in range(w):
+            ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f((i + 0.5) / w, (j + 0.5) / h),
+                                       mi.Point2f(0.5))
+            si = scene.ray_intersect(ray)
+            if si.is_valid() and si.shape.bsdf().id() == scenes.MATERIAL_ID:
+                out[j, i] = 1.0
+    return out
 
 
 def _compile_ms(history):
@@ -151,9 +203,11 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=N
         dr.set_flag(dr.JitFlag.KernelHistory, False)
     image = (accum / passes).astype(np.float32)
     compile_s = compile_ms / 1000.0
+    mask = material_mask(loaded)
     return RenderResult(image, str(scene), material.name, spp, width, int(seed), mi.variant(),
                         max(wall - compile_s, 0.0), compile_s,
-                        {"height": height, "passes": passes, "spp_per_pass": per_pass})
+                        {"height": height, "passes": passes, "spp_per_pass": per_pass,
+                         "material_pixels": round(float(mask.sum()), 2)}, mask)
 
 
 #: sRGB 8-bit colour of a pixel with a NaN or infinite channel (so that it shows).

@@ -159,3 +159,22 @@ def test_render_outputs_and_reference_cache(tmp_path):
     third = run_comparison("point", mats, str(out), **{**kw, "reference_spp": 32})
     assert not third["reference"]["cached"]                       # spp is in the key
     assert os.path.exists(out / "ggx-0.1" / "difference.png")
+
+
+def test_material_mask_covers_the_spheres_projected_disk(llvm_rgb):
+    """The point scene's sphere (radius 1, seen from 4.5 with a 30 degree field of
+    view) covers pi rho^2 / (2 tan 15deg)^2 of the image, rho = 1 / sqrt(4.5^2 - 1)
+    (the tangent cone's radius on the image plane): 0.5683."""
+    from brdfkit import materials, scenes
+    from brdfkit.render import material_mask
+    loaded = scenes.load("point", materials.resolve("lambert"), spp=1, res=64)
+    mask = material_mask(loaded)
+    rho = 1 / np.sqrt(4.5 ** 2 - 1)
+    assert mask.shape == (64, 64)
+    assert mask.mean() == pytest.approx(np.pi * rho ** 2 / (2 * np.tan(np.radians(15))) ** 2,
+                                        abs=0.005)
+    assert mask[32, 32] == 1.0 and mask[0, 0] == 0.0
+    # In interreflection the ground carries the material too: more of the image.
+    ground = material_mask(scenes.load("interreflection", materials.resolve("lambert"),
+                                       spp=1, res=64))
+    assert ground.mean() > mask.mean() + 0.1

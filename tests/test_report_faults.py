@@ -648,3 +648,66 @@ def test_a_convergence_study_with_no_applicable_strategy_is_exit_2(tmp_path, cap
                  "--out", str(tmp_path), "ggx-0.1"])
     err = capsys.readouterr().err
     assert code == 2 and "ggx-0.1" in err and "mis" in err
+
+
+# -- a report removes only what it wrote ---------------------------------------------------
+
+_SMALL = ('materials = ["lambert", "phong-brdf"]\nscenes = []\nchecks = ["finite"]\n'
+          'studies = []\n[render]\nreference = ""\n')
+
+
+def _user_files(out):
+    """A user's own files where a report writes: figures/, jobs/<16 hex>/, the top."""
+    files = {"figures/my-plot.png": b"\x89PNG mine", "jobs/0123456789abcdef/notes.txt": b"mine",
+             "mine.txt": b"mine"}
+    for rel, data in files.items():
+        os.makedirs(os.path.dirname(os.path.join(out, rel)) or out, exist_ok=True)
+        with open(os.path.join(out, rel), "wb") as f:
+            f.write(data)
+    return files
+
+
+def _still_there(out, files):
+    for rel, data in files.items():
+        with open(os.path.join(out, rel), "rb") as f:
+            assert f.read() == data, rel
+
+
+def test_a_folder_with_other_files_is_refused_before_any_work(tmp_path, capsys):
+    out = str(tmp_path / "mydata")
+    files = _user_files(out)
+    before = sorted(os.walk(out))
+    spec = write(tmp_path, "s.toml", _SMALL)
+    assert main(["report", spec, "--out", out]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0] and "--force" in err[0], err
+    assert sorted(os.walk(out)) == before
+    _still_there(out, files)
+
+
+@pytest.mark.slow
+def test_with_force_a_report_writes_beside_user_files_and_removes_only_its_own(tmp_path,
+                                                                               capsys):
+    out = str(tmp_path / "mydata")
+    files = _user_files(out)
+    first = run_report(load_spec(write(tmp_path, "s.toml", _SMALL)), out=out, workers=1,
+                       progress=False, force=True)
+    _still_there(out, files)
+    assert len(finished_jobs(out)) == first["run"]["jobs"]["total"] + 1     # + the user's
+    # Now it is a report (marked): no --force needed.  A user's file put into one of
+    # brdfkit's job folders, which the next spec no longer names, is kept.
+    stale = [j for j in finished_jobs(out) if j != "0123456789abcdef" and "phong" in json.load(open(os.path.join(out, "jobs", j, "result.json")))["label"]]
+    with open(os.path.join(out, "jobs", stale[0], "my-note.txt"), "w") as f:
+        f.write("keep me")
+    capsys.readouterr()
+    second = run_report(load_spec(write(tmp_path, "s.toml", _SMALL.replace('"phong-brdf"',
+                                                                          '"diffuse"'))),
+                        out=out, workers=1, progress=False)
+    err = capsys.readouterr().err
+    assert second["run"]["jobs"]["pruned"] == len(stale) - 1
+    kept = os.path.join(out, "jobs", stale[0] + ".kept")
+    assert open(os.path.join(kept, "my-note.txt")).read() == "keep me"
+    assert os.listdir(kept) == ["my-note.txt"]           # brdfkit's own files removed
+    assert f"kept files brdfkit did not write: {kept}" in err
+    _still_there(out, files)
+    assert not [f for f in os.listdir(os.path.join(out, "figures")) if "phong" in f]

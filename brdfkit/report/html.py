@@ -213,15 +213,19 @@ class _Figures:
         return re.sub("\x00figure (\\d+)\x00", lambda m: html[int(m.group(1))], text)
 
     def remove_stale(self):
-        """Delete figures/*.png that this rendering did not write (removed materials)."""
+        """Delete the figures an earlier run wrote (by the folder's mark,
+        :mod:`.folder`) that this rendering did not (removed materials), never a file
+        brdfkit did not write; then record this rendering's figures in the mark."""
+        from .folder import write_mark, written_figures
         folder = os.path.join(self.out, "figures")
-        for name in os.listdir(folder):
-            rel = os.path.normpath(os.path.join("figures", name))
-            if name.endswith(".png") and rel not in self.written:
+        for rel in sorted(written_figures(self.out) - self.written):
+            path = os.path.join(self.out, rel)
+            if os.path.dirname(path) == folder and os.path.isfile(path):
                 try:
-                    os.unlink(os.path.join(folder, name))
+                    os.unlink(path)
                 except OSError:
                     pass
+        write_mark(self.out, self.written)
 
 
 _TASKS = None                  # the figures a forked drawing process inherits
@@ -333,7 +337,8 @@ def _renders_table(doc, m):
             mets.append("<td></td>")
     rows = f"<tr><th></th>{''.join(heads)}</tr><tr><th>render</th>{''.join(imgs)}</tr>"
     if ref:
-        rows += (f"<tr><th>difference to {esc(ref)} (ΔE2000)</th>{''.join(diffs)}"
+        rows += (f"<tr><th>difference to {esc(ref)} (ΔE2000, one scale; grey: not "
+                 f"the material)</th>{''.join(diffs)}"
                  f"</tr><tr><th>metrics</th>{''.join(mets)}</tr>")
     return f'<table class="renders">{rows}</table>'
 
@@ -454,7 +459,8 @@ def _pairs(doc):
     head = "".join(f"<th>{esc(s)}</th>" for s in scenes)
     return ('<h2 id="pairs">Pairs: each material against its reference</h2>'
             '<p class="note">Mean CIEDE2000 colour difference (ΔE2000) of each material\'s '
-            'render to its reference\'s converged render, per scene (spec '
+            'render to its reference\'s converged render over the pixels where the '
+            'material is seen (not the background both share), per scene (spec '
             '<code>[references]</code>, else <code>[render] reference</code>); 0 is '
             'identical, larger is further apart.</p>'
             f'<table><tr><th>material</th><th>reference</th>{head}</tr>{"".join(rows)}'

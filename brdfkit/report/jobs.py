@@ -223,14 +223,10 @@ def _manifest_files(folder):
 
 
 def _discard(folder):
-    """Move a job folder aside (atomically) and delete it."""
-    parent, name = os.path.split(folder)
-    aside = os.path.join(parent, f".tmp-discard-{name}-{os.getpid()}")
-    try:
-        os.rename(folder, aside)
-    except OSError:
-        aside = folder
-    shutil.rmtree(aside, ignore_errors=True)
+    """Remove a corrupt job folder: only the files brdfkit wrote there
+    (:func:`.folder.remove_job_folder`)."""
+    from .folder import remove_job_folder
+    remove_job_folder(folder)
 
 
 def ensure_variant(variant, plugins=()):
@@ -334,7 +330,8 @@ def _run_render(job, tmp, out):
     if job["deps"]:
         ref = read_exr(os.path.join(out, "jobs", job["deps"][0], "image.exr"))
         data["metrics"] = compare_to_reference(
-            res.image, ref, f"{p['material']['name']} vs {_reference_name(out, job)}", tmp)
+            res.image, ref, f"{p['material']['name']} vs {_reference_name(out, job)}", tmp,
+            mask=res.mask)
         files["difference"] = "difference.png"
     return data, files
 

@@ -18,9 +18,10 @@ import sys
 import threading
 import time
 
-from ..io import check_output_dir, warn
+from ..io import MANIFEST, check_output_dir, warn
 from . import jobs as _jobs
 from .executors import check_executor, make_executor
+from .folder import check_folder, remove_job_folder
 from .lock import FolderLock
 from .results import write_results
 
@@ -127,13 +128,18 @@ def deferred_sigint():
         signal.signal(signal.SIGINT, previous)
 
 
+#: The temporary folders a job writes before it renames them into place
+#: (``tempfile.mkdtemp(prefix=".tmp-<hash>-")``).
+_TEMPORARY = re.compile(r"^\.tmp-[0-9a-f]{16}-[A-Za-z0-9_]+$")
+
+
 def _remove_temporaries(out):
-    """Remove what jobs killed mid-way left (their temporary folders).  Only called
-    with the folder's lock held: no live run owns them."""
+    """Remove what jobs killed mid-way left (their temporary folders, by their names).
+    Only called with the folder's lock held: no live run owns them."""
     jobs_dir = os.path.join(out, "jobs")
     if os.path.isdir(jobs_dir):
         for name in os.listdir(jobs_dir):
-            if name.startswith(".tmp-"):
+            if _TEMPORARY.match(name):
                 path = os.path.join(jobs_dir, name)
                 if os.path.isdir(path):
                     shutil.rmtree(path, ignore_errors=True)
@@ -146,22 +152,24 @@ _JOB_FOLDER = re.compile(r"^[0-9a-f]{16}$")
 
 
 def prune_stale_jobs(out, job_list):
-    """Remove the job folders of ``out`` that no job of ``job_list`` names; returns how
-    many were removed.  Called after a complete run only, with the lock held."""
+    """Remove the job folders of ``out`` that no job of ``job_list`` names, as far as
+    brdfkit wrote them (:func:`.folder.remove_job_folder`: a folder with other files is
+    kept, renamed, with a warning); returns how many were removed.  Called after a
+    complete run only, with the lock held."""
     keep = {job["hash"] for job in job_list}
     jobs_dir = os.path.join(out, "jobs")
     removed = 0
     if os.path.isdir(jobs_dir):
         for name in sorted(os.listdir(jobs_dir)):
             path = os.path.join(jobs_dir, name)
-            if _JOB_FOLDER.match(name) and name not in keep and os.path.isdir(path):
-                shutil.rmtree(path, ignore_errors=True)
-                removed += 1
+            if _JOB_FOLDER.match(name) and name not in keep and os.path.isdir(path) \
+                    and os.path.isfile(os.path.join(path, MANIFEST)):
+                removed += remove_job_folder(path)
     return removed
 
 
 def run_report(spec, out=None, executor="local", scheduler=None, workers=None, progress=True,
-               interrupt_after=None, dask_processes=True, wait=False):
+               interrupt_after=None, dask_processes=True, wait=False, force=False):
     """Run the report for a checked spec (:func:`~brdfkit.report.load_spec`).
 
     Writes ``out`` (default ``reports/<name>/``): ``results.json``, CSV tables,
@@ -170,8 +178,9 @@ def run_report(spec, out=None, executor="local", scheduler=None, workers=None, p
     report, marked ``"partial": true``, and raises KeyboardInterrupt; the next
     run completes it, recomputing only unfinished jobs.
 
-    Checked before any work (ParameterError): the executor arguments and that ``out``
-    can be written.  Raises :class:`~brdfkit.errors.FolderBusy` when another run
+    Checked before any work (ParameterError): the executor arguments, that ``out``
+    can be written, and that it is empty or a brdfkit report's unless ``force``
+    (:mod:`.folder`: brdfkit removes only files it wrote).  Raises :class:`~brdfkit.errors.FolderBusy` when another run
     holds ``out`` (unless ``wait``).
     """
     from .html import write_html
@@ -181,6 +190,7 @@ def run_report(spec, out=None, executor="local", scheduler=None, workers=None, p
         # libLLVM) is an EnvironmentProblem now, not a failure of every job.
         _jobs.ensure_variant(spec["variant"])
     out = check_output_dir(out or default_out(spec))
+    check_folder(out, force)
     with FolderLock(out, wait=wait):
         _remove_temporaries(out)
         t0 = time.perf_counter()

@@ -17,7 +17,7 @@ them at once, in Dr.Jit.
 import numpy as np
 
 from .peaks import frame
-from .query import to_jit
+from .query import to_jit, to_numpy
 
 TARGET_Q = 0.15
 MIN_STRETCH = 1.5
@@ -87,7 +87,7 @@ class Domains:
     def forward(self, p, r):
         """Parameters (M, 2) of domains ``r`` (M,) -> unit directions (M, 3), numpy."""
         w, _ = self.forward_jit(p, r)
-        return np.array(w, dtype=np.float64).T.reshape(-1, 3)
+        return to_numpy(w).T.reshape(-1, 3)
 
     def cell_index_jit(self, wo, r, res):
         """Histogram cell (row * 2 res + column) of Dr.Jit directions ``wo`` in

@@ -79,6 +79,20 @@ def to_jit(cls, x):
     return cls(out)
 
 
+def to_numpy(x, dtype=np.float64):
+    """A Dr.Jit array as numpy: (C, N) for a nested one (a Spectrum, a Vector3f), (N,)
+    for a flat one.
+
+    A nested array is evaluated once and copied channel by channel: numpy's own
+    conversion of a nested array runs a kernel that scatters the channels into one
+    buffer at offsets of the array's width, a literal, so that every new width (every
+    round of an adaptive quadrature) compiles that kernel again."""
+    if dr.depth_v(x) > 1:
+        dr.eval(x)
+        return np.stack([np.asarray(x[i], dtype) for i in range(len(x))])
+    return np.array(x, dtype)
+
+
 def directions(v):
     """An mi.Vector3f from an (N, 3) array (or an mi.Vector3f/Vector3d, converted)."""
     if isinstance(v, (mi.Vector3f, mi.Vector3d)):
@@ -108,7 +122,7 @@ def context(mode="radiance"):
 
 def channels(spectrum):
     """A Dr.Jit Spectrum as a (C, N) float64 numpy array."""
-    return np.atleast_2d(np.array(spectrum, dtype=np.float64))
+    return np.atleast_2d(to_numpy(spectrum))
 
 
 def channel_max(spectrum):
@@ -178,7 +192,8 @@ def sample(bsdf, wi, u1, u2, mode="radiance"):
     u2 = np.asarray(u2, dtype=np.float32).reshape(-1, 2)
     bs, weight = sample_jit(bsdf, wi, u1, mi.Point2f(to_jit(mi.Float, u2[:, 0]),
                                                      to_jit(mi.Float, u2[:, 1])), mode)
-    return {"wo": np.array(bs.wo, dtype=np.float64).T.reshape(-1, 3),
+    dr.eval(bs.wo, bs.pdf, weight)           # one kernel for all three
+    return {"wo": to_numpy(bs.wo).T.reshape(-1, 3),
             "pdf": np.array(bs.pdf, dtype=np.float64).ravel(),
             "weight": channels(weight)}
 
@@ -186,8 +201,9 @@ def sample(bsdf, wi, u1, u2, mode="radiance"):
 def uniforms(count, dims, seed, stream=0):
     """``dims`` arrays of ``count`` uniform float32 numbers in [0, 1) (Dr.Jit PCG32)."""
     idx = dr.arange(mi.UInt64, count)
-    v0, v1 = mi.sample_tea_32(mi.UInt32(idx), mi.UInt32((int(seed) * 1_000_003 + stream)
-                                                         & 0xFFFFFFFF))
+    # The seed enters as an opaque value: one kernel for every seed, not one each.
+    key = dr.opaque(mi.UInt32, (int(seed) * 1_000_003 + stream) & 0xFFFFFFFF)
+    v0, v1 = mi.sample_tea_32(mi.UInt32(idx), key)
     gen = mi.PCG32(initstate=v0, initseq=v1)
     return [gen.next_float32() for _ in range(dims)]
 

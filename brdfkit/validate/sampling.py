@@ -114,7 +114,7 @@ def _draw(bsdfs, wi, which, samples, seed, reflection_only):
     valid = drawn & dr.isfinite(density) & (density > 0) & (live | black)
     sel = dr.compress((idx - region * samples) < PROBES)
     n_p = min(PROBES, samples)
-    probe_wo = np.array(dr.gather(mi.Vector3f, bs.wo, sel), dtype=np.float64).T
+    probe_wo = query.to_numpy(dr.gather(mi.Vector3f, bs.wo, sel)).T
     probe_pdf = np.array(dr.gather(mi.Float, dr.select(valid, bs.pdf, 0.0), sel), np.float64)
     return ({"wo": bs.wo, "valid": valid, "region": region}, bad,
             probe_wo.reshape(n_r, n_p, 3), probe_pdf.reshape(n_r, n_p))
