@@ -21,7 +21,7 @@ def check_material(material, seed=0, significance=0.01, checks=tuple(CHECKS), op
                        options=options, tolerance=tolerance)
     verdict = worst(r.verdict for r in results.values())
     return {"material": material.name, "bsdf": material.spec, "verdict": verdict,
-            "passed": verdict == "pass" or (verdict == "warn" and not strict),
+            "passed": verdict in ("pass", "skipped") or (verdict == "warn" and not strict),
             "checks": {name: r.to_dict() for name, r in results.items()}}
 
 
@@ -79,11 +79,76 @@ def check_material_alone(material, seed=0, significance=0.01, checks=tuple(CHECK
     verdicts = [c["verdict"] for c in out.values()]
     verdict = "error" if "error" in verdicts else worst(verdicts)
     return {"material": material.name, "bsdf": material.spec, "verdict": verdict,
-            "passed": verdict == "pass" or (verdict == "warn" and not strict),
+            "passed": verdict in ("pass", "skipped") or (verdict == "warn" and not strict),
             "checks": out}
 
 
-LABELS = {"pass": "pass", "warn": "warn", "fail": "FAIL", "error": "error"}
+def _init_isolated(variant, records, parent_pid):
+    import signal
+
+    from . import set_variant
+    from .plugins import ensure_imported
+    from .pool import die_with_parent
+    die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # the parent handles Ctrl-C
+    set_variant(variant)
+    ensure_imported(records)
+
+
+def uses_plugins(material, names):
+    """Whether ``material``'s BSDF (at any depth: a blend, a twosided) is of a type in
+    ``names``."""
+    import re
+
+    def walk(x):
+        if isinstance(x, dict):
+            return x.get("type") in names or any(walk(v) for v in x.values())
+        if isinstance(x, (list, tuple)):
+            return any(walk(v) for v in x)
+        if isinstance(x, str) and "<" in x:            # an XML material's text
+            return any(t in names for t in re.findall(r'type\s*=\s*["\']([^"\']+)', x))
+        return False
+    return walk(material.spec)
+
+
+class Isolated:
+    """Checks of materials made by the user's plugin files, each in a child process
+    (one, reused: :class:`brdfkit.pool.ProcessPool`), so that a plugin that crashes
+    the process (``os.abort()``, a segfault) fails its own material only: the record
+    then has ``verdict: "error"`` naming the signal, and the other materials' results
+    are printed and written.  Built-in and catalog materials stay in this process:
+    the common case pays no start-up."""
+
+    def __init__(self, variant, records):
+        import os
+
+        from .pool import ProcessPool
+        self.pool = ProcessPool(_init_isolated, (variant, list(records), os.getpid()), 1)
+
+    def check(self, material, **kwargs):
+        from .pool import JobCrashed
+        fut = self.pool.submit(_check_kw, material, kwargs)
+        self.pool.wait_first({fut})
+        try:
+            return self.pool.result(fut)
+        except JobCrashed as exc:
+            msg = str(exc).replace("the worker process running this job",
+                                   f"the process checking {material.name!r}")
+            return {"material": material.name, "bsdf": material.spec, "verdict": "error",
+                    "passed": False,
+                    "checks": {"process": {"passed": False, "verdict": "error",
+                                           "summary": f"error: {msg}", "error": msg}}}
+
+    def close(self, cancel=False):
+        self.pool.close(cancel)
+
+
+def _check_kw(material, kwargs):
+    return check_material_alone(material, **kwargs)
+
+
+LABELS = {"pass": "pass", "skipped": "skipped", "warn": "warn", "fail": "FAIL",
+          "error": "error"}
 
 
 def format_table(records, name_width=0, header=True):

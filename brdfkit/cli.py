@@ -79,9 +79,9 @@ def _add_import(p):
 
 
 def _import_files(args):
+    """Run the --import files; returns their records."""
     from .plugins import import_plugin_file
-    for path in args.import_files:
-        import_plugin_file(path)
+    return [import_plugin_file(path) for path in args.import_files]
 
 
 MATERIAL_HELP = ("catalog name, registered BSDF plugin name, inline JSON dict, FILE.xml "
@@ -117,19 +117,26 @@ def cmd_materials(args):
 
 def cmd_check(args):
     from . import set_variant
-    from .check import check_material_alone, format_table, parse_tolerances
+    from .check import Isolated, check_material_alone, format_table, parse_tolerances, \
+        uses_plugins
     from .io import atomic_write_json, check_output_file
     from .materials import resolve
+    from .plugins import registered_names
     tolerance = parse_tolerances(args.tolerance)
     if args.json:
         check_output_file(args.json, "--json")
     mats = [resolve(m) for m in args.materials]
     set_variant(args.variant)
-    _import_files(args)
+    records_ = _import_files(args)
     for m in mats:
         m.load()
     records = []
     width = max(len(m.name) for m in mats)
+    # Materials of the user's plugin files are checked in a child process: a plugin
+    # that crashes it fails its own material, named, and the rest are still written.
+    names = registered_names()
+    isolated = Isolated(args.variant, records_) if any(uses_plugins(m, names)
+                                                       for m in mats) else None
 
     def write_json(interrupted=False):
         if args.json:
@@ -137,16 +144,22 @@ def cmd_check(args):
                                           "significance": args.significance,
                                           "tolerance": tolerance, "strict": args.strict,
                                           "interrupted": interrupted, "results": records})
+    kwargs = dict(seed=args.seed, significance=args.significance, tolerance=tolerance,
+                  strict=args.strict)
     try:
         for m in mats:
-            records.append(check_material_alone(m, seed=args.seed,
-                                                significance=args.significance,
-                                                tolerance=tolerance, strict=args.strict))
+            if isolated is not None and uses_plugins(m, names):
+                records.append(isolated.check(m, **kwargs))
+            else:
+                records.append(check_material_alone(m, **kwargs))
             print(format_table(records[-1:], width, header=len(records) == 1), flush=True)
     except KeyboardInterrupt:           # what finished is written, then exit 130
         write_json(interrupted=True)
         raise KeyboardInterrupt(f"{len(records)} of {len(mats)} materials checked"
                                 + (f"; their results are in {args.json}" if args.json else ""))
+    finally:
+        if isolated is not None:
+            isolated.close(cancel=True)
     write_json()
     errors = [f"{r['material']} {name}: {c['error']}" for r in records
               for name, c in r["checks"].items() if c.get("verdict") == "error"]
@@ -220,7 +233,8 @@ def cmd_report(args):
     out = check_output_dir(args.out or os.path.join("reports", spec["name"]), "--out")
     t0 = time.perf_counter()
     doc = run_report(spec, out=out, executor=args.executor, scheduler=args.scheduler,
-                     workers=args.workers, wait=args.wait, force=args.force)
+                     workers=args.workers, wait=args.wait, force=args.force,
+                     job_timeout=args.job_timeout)
     jobs = doc["run"]["jobs"]
     counts = doc["counts"]
     shown = ", ".join(f"{counts.get(r, 0)} {r}" for r in ("pass", "warn", "FAIL", "xfail",
@@ -409,6 +423,9 @@ def build_parser():
     p.add_argument("--wait", action="store_true",
                    help="if another run is writing the same folder, wait for it to finish "
                         "(default: exit 2 at once, naming its pid)")
+    p.add_argument("--job-timeout", type=float, metavar="SECONDS",
+                   help="a job running longer is killed and fails alone (default: the "
+                        "spec's job_timeout, 3600)")
     p.add_argument("--force", action="store_true",
                    help="write into an --out folder that holds files and is not a brdfkit "
                         "report (refused by default); brdfkit still removes only files "

@@ -110,6 +110,11 @@ def ensure_imported(records, param="--import"):
     return ran
 
 
+def registered_names():
+    """The BSDF names users' plugin files registered in this process (any variant)."""
+    return {name for _, name in _registered}
+
+
 def import_plugin_file(path, param="--import"):
     """Read and run a user's Python file (after the variant is set); returns its record."""
     rec = plugin_record(path, param=param)

@@ -8,6 +8,9 @@ said otherwise:
 ``broken_energy_gain``    f = 1.3/pi: albedo 1.3, everything else correct.
 ``broken_pdf``            samples cosine-distributed with the correct weight and
                           bs.pdf, but ``pdf()`` reports the uniform 1/(2 pi).
+``broken_pdf_with_delta``  ``broken_pdf`` with a declared (never sampled, zero)
+                          delta reflection component: sampling tests the diffuse
+                          component alone and fails it.
 ``broken_weight``         the sample weight is 1.1 x eval/pdf.
 ``broken_nan_grazing``    eval returns NaN for cos(theta_o) < 1e-3 (every check
                           whose own queries meet it fails, saying so; only
@@ -116,6 +119,17 @@ def _classes():
         reciprocal: energy (albedo < 0) and finite (negative values) catch it."""
         reflectance = -R
 
+    class WrongPdfWithDelta(WrongPdf):
+        """``broken_pdf`` that also declares a delta reflection component (which it
+        never samples and whose value is 0): a delta component must not switch the
+        sampling check off; its non-delta component is tested alone."""
+
+        def __init__(self, props):
+            WrongPdf.__init__(self, props)
+            self.m_components = [mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide,
+                                 mi.BSDFFlags.DeltaReflection | mi.BSDFFlags.FrontSide]
+            self.m_flags = self.m_components[0] | self.m_components[1]
+
     class HiddenLobe(Base):
         n = 200.0
 
@@ -178,7 +192,8 @@ def _classes():
                                           +mi.BSDFFlags.DiffuseTransmission))
 
     return {"broken_nonreciprocal": NonReciprocal, "broken_energy_gain": EnergyGain,
-            "broken_pdf": WrongPdf, "broken_weight": WrongWeight,
+            "broken_pdf": WrongPdf, "broken_pdf_with_delta": WrongPdfWithDelta,
+            "broken_weight": WrongWeight,
             "broken_nan_grazing": NanGrazing, "broken_hidden_lobe": HiddenLobe,
             "broken_negative_albedo": NegativeAlbedo,
             "broken_transmission_gain": TransmissionGain}
@@ -189,6 +204,7 @@ EXPECTED_FAILURES = {
     "broken_nonreciprocal": {"reciprocity"},
     "broken_energy_gain": {"energy"},
     "broken_pdf": {"sampling"},
+    "broken_pdf_with_delta": {"sampling"},
     "broken_weight": {"energy", "sampling"},
     "broken_nan_grazing": {"finite", "energy", "reciprocity", "sampling"},
     "broken_hidden_lobe": {"energy"},

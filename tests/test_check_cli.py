@@ -55,3 +55,43 @@ def test_ctrl_c_during_check_writes_the_finished_materials_to_the_json(tmp_path,
     assert doc["interrupted"] is True
     assert [r["material"] for r in doc["results"]] == ["lambert"]
     assert "1 of 2 materials checked" in capsys.readouterr().err
+
+
+ABORTING_PLUGIN = '''
+import os
+import mitsuba as mi
+
+class Aborting(mi.BSDF):
+    def __init__(self, props):
+        mi.BSDF.__init__(self, props)
+        self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
+        self.m_components = [self.m_flags]
+    def eval(self, ctx, si, wo, active=True):
+        os.abort()
+    pdf = eval_pdf = sample = eval
+    def traverse(self, callback):
+        pass
+
+mi.register_bsdf("aborting_bsdf", lambda props: Aborting(props))
+'''
+
+
+@pytest.mark.slow
+def test_a_plugin_that_aborts_fails_its_material_alone_and_the_rest_is_written(tmp_path,
+                                                                               capsys):
+    """An imported plugin's material is checked in a child process: its os.abort()
+    is its own material's error (naming the signal), the others are printed and
+    written."""
+    plug = tmp_path / "abort_plug.py"
+    plug.write_text(ABORTING_PLUGIN)
+    js = tmp_path / "out.json"
+    code = main(["check", "--import", str(plug), "lambert", "aborting_bsdf", "phong-brdf",
+                 "--json", str(js)])
+    out = capsys.readouterr()
+    assert code == 3
+    results = json.loads(js.read_text())["results"]
+    assert [r["material"] for r in results] == ["lambert", "aborting_bsdf", "phong-brdf"]
+    assert [r["verdict"] for r in results] == ["pass", "error", "pass"]
+    err = results[1]["checks"]["process"]["error"]
+    assert "aborting_bsdf" in err and "SIGABRT" in err
+    assert "lambert" in out.out and "phong-brdf" in out.out

@@ -711,3 +711,89 @@ def test_with_force_a_report_writes_beside_user_files_and_removes_only_its_own(t
     assert f"kept files brdfkit did not write: {kept}" in err
     _still_there(out, files)
     assert not [f for f in os.listdir(os.path.join(out, "figures")) if "phong" in f]
+
+
+# -- a crashed or hung worker fails its job alone --------------------------------------------
+
+def test_the_local_pool_fails_a_crashed_or_hung_job_alone_and_goes_on():
+    import math
+
+    from brdfkit.report.executors import JobCrashed, JobTimedOut, LocalExecutor
+    ex = LocalExecutor("llvm_ad_rgb", workers=2, job_timeout=4)
+    try:
+        crash, hang = ex.submit(os.abort), ex.submit(time.sleep, 120)
+        fine = [ex.submit(math.sqrt, 4.0 * k * k) for k in range(1, 7)]
+        pending, t0 = {crash, hang, *fine}, time.monotonic()
+        while pending:
+            _, pending = ex.wait_first(pending)
+        assert time.monotonic() - t0 < 60
+        with pytest.raises(JobCrashed, match=r"killed by signal SIGABRT \(6\)"):
+            ex.result(crash)
+        with pytest.raises(JobTimedOut, match="job timeout of 4 s"):
+            ex.result(hang)
+        assert [ex.result(f) for f in fine] == [2.0 * k for k in range(1, 7)]
+    finally:
+        ex.close()
+
+
+ABORTING = '''
+import os, time
+import mitsuba as mi
+
+class Aborting(mi.BSDF):
+    def __init__(self, props):
+        mi.BSDF.__init__(self, props)
+        self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
+        self.m_components = [self.m_flags]
+    def eval(self, ctx, si, wo, active=True):
+        os.abort()
+    def pdf(self, ctx, si, wo, active=True):
+        os.abort()
+    def eval_pdf(self, ctx, si, wo, active=True):
+        os.abort()
+    def sample(self, ctx, si, s1, s2, active=True):
+        os.abort()
+    def traverse(self, callback):
+        pass
+
+class Hanging(Aborting):
+    def eval(self, ctx, si, wo, active=True):
+        time.sleep(3600)
+    eval_pdf = sample = pdf = eval
+
+mi.register_bsdf("aborting_bsdf", lambda props: Aborting(props))
+mi.register_bsdf("hanging_bsdf", lambda props: Hanging(props))
+'''
+
+
+@pytest.mark.slow
+def test_an_aborting_and_a_hanging_plugin_fail_their_jobs_alone(tmp_path):
+    plug = write(tmp_path, "bad.py", ABORTING)
+    spec = write(tmp_path, "s.toml", 'materials = ["lambert", "aborting_bsdf", "hanging_bsdf", '
+                 '"phong-brdf"]\nscenes = []\nchecks = ["finite"]\nstudies = []\n'
+                 f'plugins = ["{os.path.basename(plug)}"]\njob_timeout = 6\n'
+                 '[render]\nreference = ""\n')
+    doc = run_report(load_spec(spec), out=str(tmp_path / "out"), workers=2, progress=False)
+    failures = {f["label"]: f["error"] for f in doc["failures"]}
+    assert all("aborting_bsdf" in label or "hanging_bsdf" in label for label in failures)
+    assert any("aborting" in label for label in failures)
+    assert any("hanging" in label for label in failures)
+    assert all(
+        ("SIGABRT" in e) if "aborting" in label else ("job timeout of 6 s" in e)
+        for label, e in failures.items()), failures
+    ok = {m["name"]: m.get("result") for m in doc["materials"]}
+    assert ok["lambert"] == "pass" and ok["phong-brdf"] == "pass", ok
+
+
+@pytest.mark.parametrize("bad", [0, -1, float("nan"), float("inf"), True, "10", 8 * 24 * 3600])
+def test_a_bad_job_timeout_is_refused_naming_it(tmp_path, bad, capsys):
+    from brdfkit.report.spec import check_spec
+    with pytest.raises(ParameterError, match="job_timeout"):
+        check_spec({"materials": ["lambert"], "job_timeout": bad, "studies": []})
+    if isinstance(bad, float) or isinstance(bad, int) and not isinstance(bad, bool):
+        spec = write(tmp_path, "s.toml", _SMALL)
+        assert main(["report", spec, "--out", str(tmp_path / "o"),
+                     "--job-timeout", str(bad)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--job-timeout" in err[0]
+        assert not os.path.exists(tmp_path / "o" / "jobs")

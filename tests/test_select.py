@@ -4,6 +4,7 @@ its matrix JSON, its command line and its report page."""
 import json
 import os
 
+import numpy as np
 import pytest
 
 from brdfkit.cli import main
@@ -210,3 +211,23 @@ def test_the_page_draws_the_matrix_and_the_cells_candidates():
     assert "No candidate is within the tolerance" in html and "not timed" in html
     assert "2 ms" in html and "same BSDF as: phong-brdf (fitted)" in html
     assert "select-cost-error.png" in html
+
+
+def test_a_fit_that_did_not_converge_or_sits_at_a_bound_is_never_recommended():
+    from brdfkit.studies import select as sel
+    from brdfkit.studies.fit_brdf import at_bound
+
+    def row(model, error, seconds, fit=None):
+        return {"model": model, "error": error, "seconds": seconds, "seconds_spread": 0.0,
+                "fit": fit}
+    bad = sel.fit_status({"converged": False, "not_converged_reason": "relative loss 0.9"})
+    edge = sel.fit_status({"converged": True, "at_bound": ["exponent"]})
+    good = sel.fit_status({"converged": True, "at_bound": []})
+    assert bad["why"] == "relative loss 0.9" and "exponent" in edge["why"] and good["why"] is None
+    rows = [row("phong (fitted)", 0.1, 0.001, bad), row("blinnphong (fitted)", 0.2, 0.002, edge),
+            row("ggx-0.1", 0.5, 0.01, None), row("phong-2 (fitted)", 0.3, 0.02, good)]
+    assert sel._pick(rows, 2.0)["model"] == "ggx-0.1"
+    assert sel._pick(rows[:2], 2.0) is None
+    # at_bound: in the optimiser's coordinates, relative to the bound
+    assert at_bound([np.log(1e5), 0.3], [(0.0, np.log(1e5)), (0.0, 1.0)], ["n", "ks"]) == ["n"]
+    assert at_bound([2.0, 0.3], [(0.0, np.log(1e5)), (0.0, 1.0)], ["n", "ks"]) == []

@@ -14,41 +14,12 @@ has gone.  Dask's LocalCluster workers exit when the process holding their nanny
 does (Dask's own parent-alive pipe).
 """
 
-import concurrent.futures as cf
-import multiprocessing
 import os
 import signal
-import sys
-import threading
 import time
 
 from ..errors import EnvironmentProblem, ParameterError
-
-#: Seconds between the watchdog's looks at the parent pid.
-WATCHDOG_PERIOD = 0.5
-
-
-def die_with_parent(parent_pid):
-    """Make this process exit when ``parent_pid`` (its parent) dies."""
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-            libc = ctypes.CDLL(None, use_errno=True)
-            PR_SET_PDEATHSIG = 1
-            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-        except (OSError, AttributeError):
-            pass
-
-    def watch():
-        while True:
-            if os.getppid() != parent_pid:
-                os._exit(1)
-            time.sleep(WATCHDOG_PERIOD)
-
-    if os.getppid() != parent_pid:          # it died before we could ask
-        os._exit(1)
-    threading.Thread(target=watch, name="brdfkit-parent-watchdog", daemon=True).start()
-
+from ..pool import JobCrashed, JobTimedOut, ProcessPool, die_with_parent  # noqa: F401
 
 def _init_worker(variant, plugins=(), parent_pid=None):
     if parent_pid is not None:
@@ -63,35 +34,15 @@ def _init_worker(variant, plugins=(), parent_pid=None):
         pass
 
 
-class LocalExecutor:
-    """A process pool of ``workers`` processes (spawned: Dr.Jit must not be forked)."""
+class LocalExecutor(ProcessPool):
+    """The report's local pool (:class:`brdfkit.pool.ProcessPool`): each worker sets
+    the variant and runs the user's plugin files at start."""
 
     name = "local"
 
-    def __init__(self, variant, workers=None, plugins=()):
-        workers = workers or min(2, os.cpu_count() or 1)
-        self.pool = cf.ProcessPoolExecutor(max_workers=workers,
-                                           mp_context=multiprocessing.get_context("spawn"),
-                                           initializer=_init_worker,
-                                           initargs=(variant, list(plugins), os.getpid()))
-        self.workers = workers
-
-    def submit(self, fn, *args):
-        return self.pool.submit(fn, *args)
-
-    def wait_first(self, futures):
-        return cf.wait(futures, return_when=cf.FIRST_COMPLETED)
-
-    def close(self, cancel=False):
-        """Shut down; ``cancel`` drops queued jobs and ends running ones at once, so that
-        no job writes after the (partial) report is written."""
-        if cancel:
-            procs = list((getattr(self.pool, "_processes", None) or {}).values())
-            for proc in procs:
-                proc.terminate()
-            for proc in procs:
-                proc.join(5)
-        self.pool.shutdown(wait=True, cancel_futures=cancel)
+    def __init__(self, variant, workers=None, plugins=(), job_timeout=None):
+        super().__init__(_init_worker, (variant, list(plugins), os.getpid()), workers,
+                         job_timeout)
 
 
 def check_scheduler_address(address):
@@ -120,7 +71,10 @@ class DaskExecutor:
 
     name = "dask"
 
-    def __init__(self, variant, workers=None, scheduler=None, processes=True):
+    def __init__(self, variant, workers=None, scheduler=None, processes=True, job_timeout=None):
+        self.job_timeout = job_timeout
+        self.started = {}                # key -> when the scheduler first had it running
+        self.timed_out = {}              # future -> JobTimedOut
         try:
             from distributed import Client, LocalCluster
         except ImportError:
@@ -149,10 +103,47 @@ class DaskExecutor:
         return fut
 
     def wait_first(self, futures):
+        """The first finished jobs.  With a job timeout, a job running (on the
+        scheduler's word) past it is cancelled and its worker process ended (its
+        nanny starts a new one): the job fails alone, :class:`JobTimedOut`."""
+        from distributed import TimeoutError as DaskTimeout
         from distributed import wait
-        res = wait(list(futures), return_when="FIRST_COMPLETED")
-        self.futures -= set(res.done)
-        return set(res.done), set(res.not_done)
+        while True:
+            expired = [f for f in futures if f in self.timed_out]
+            if expired:
+                self.futures -= set(expired)
+                return set(expired), set(futures) - set(expired)
+            try:
+                res = wait(list(futures), return_when="FIRST_COMPLETED",
+                           timeout=1.0 if self.job_timeout else None)
+            except (DaskTimeout, TimeoutError):
+                self._expire(futures)
+                continue
+            if res.done:
+                self.futures -= set(res.done)
+                return set(res.done), set(res.not_done)
+
+    def _expire(self, futures):
+        now = time.monotonic()
+        by_key = {f.key: f for f in futures}
+        for worker, keys in self.client.processing().items():
+            for key in keys:
+                start = self.started.setdefault(key, now)
+                fut = by_key.get(key)
+                if fut is not None and now - start >= self.job_timeout:
+                    self.timed_out[fut] = JobTimedOut(
+                        f"ran past the job timeout of {self.job_timeout:g} s "
+                        f"(--job-timeout); its Dask worker was restarted")
+                    fut.cancel()
+                    try:
+                        self.client.restart_workers([worker])
+                    except Exception:
+                        pass
+
+    def result(self, fut):
+        if fut in self.timed_out:
+            raise self.timed_out.pop(fut)
+        return fut.result()
 
     def close(self, cancel=False):
         """Shut down the client (and the LocalCluster); ``cancel`` first cancels every
@@ -192,10 +183,11 @@ def check_executor(name, scheduler=None, workers=None):
         raise ParameterError("--workers", workers, "an integer >= 1")
 
 
-def make_executor(name, variant, workers=None, scheduler=None, plugins=(), **kwargs):
+def make_executor(name, variant, workers=None, scheduler=None, plugins=(), job_timeout=None,
+                  **kwargs):
     """An executor; ``plugins`` (plugin records) are run by each local worker at start
     (Dask workers run them with their first job)."""
     check_executor(name, scheduler, workers)
     if name == "dask":
-        return DaskExecutor(variant, workers, scheduler, **kwargs)
-    return LocalExecutor(variant, workers, plugins)
+        return DaskExecutor(variant, workers, scheduler, job_timeout=job_timeout, **kwargs)
+    return LocalExecutor(variant, workers, plugins, job_timeout=job_timeout)

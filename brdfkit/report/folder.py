@@ -12,8 +12,10 @@ account for (as make's ``clean`` removes its targets, not the directory):
 * a figure: only one that the folder's mark (:data:`MARK`, written at the end of
   every run) lists as written by an earlier run.
 
-A folder that is neither empty nor a brdfkit report (no :data:`MARK`, and no
-``results.json`` and ``index.html`` of a report written before marks existed) is
+The mark is written when a run takes the folder (so that a killed run's folder is
+still a report) and again at its end.  A folder that is neither empty nor a brdfkit
+report (no :data:`MARK`, no ``results.json`` and ``index.html`` of a report written
+before marks existed, no finished job folder) is
 refused before any work (exit 2) unless ``--force``; with ``--force`` the report
 is written into it, and still removes nothing it did not write.
 """
@@ -41,8 +43,21 @@ def _legacy_report(out):
             and os.path.isfile(os.path.join(out, "index.html")))
 
 
+def _has_job_folders(out):
+    """A ``jobs/`` folder holding a finished brdfkit job (16 hex digits, a manifest):
+    a run killed before it wrote anything else."""
+    jobs = os.path.join(out, "jobs")
+    try:
+        names = os.listdir(jobs)
+    except OSError:
+        return False
+    return any(len(n) == 16 and all(c in "0123456789abcdef" for c in n)
+               and os.path.isfile(os.path.join(jobs, n, MANIFEST)) for n in names)
+
+
 def is_report(out):
-    return os.path.isfile(os.path.join(out, MARK)) or _legacy_report(out)
+    return (os.path.isfile(os.path.join(out, MARK)) or _legacy_report(out)
+            or _has_job_folders(out))
 
 
 def check_folder(out, force=False):

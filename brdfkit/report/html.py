@@ -26,8 +26,9 @@ TEMPLATE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "template.ht
 CHECK_ORDER = ("energy", "reciprocity", "sampling", "finite")
 #: Summary cells: the CSS class and the words each result shows.
 RESULT_TEXT = {"pass": "pass", "warn": "warn", "FAIL": "FAIL", "xfail": "xfail (expected)",
+               "skipped": "skipped (not tested)",
                "XPASS": "XPASS (expected to fail)", "error": "error", "not run": "not run"}
-ORDER = ("error", "FAIL", "XPASS", "not run", "warn", "xfail", "pass")
+ORDER = ("error", "FAIL", "XPASS", "not run", "warn", "xfail", "skipped", "pass")
 
 
 def esc(x):
@@ -65,7 +66,7 @@ def _result_of(rec):
     if rec.get("status") != "ok":
         return "error"
     verdict = rec.get("verdict") or ("pass" if rec.get("passed") else "fail")
-    return {"pass": "pass", "warn": "warn"}.get(verdict, "FAIL")
+    return {"pass": "pass", "warn": "warn", "skipped": "skipped"}.get(verdict, "FAIL")
 
 
 def _slugs(doc):

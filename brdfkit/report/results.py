@@ -74,8 +74,9 @@ def _spec_json(spec):
 
 #: What a check's summary cell says: its verdict, or, for an expected failure
 #: (``expected_failures`` in the spec), ``xfail`` when it failed as expected and
-#: ``XPASS`` when it did not; ``error`` when its job could not run.
-RESULTS = ("error", "FAIL", "XPASS", "not run", "warn", "xfail", "pass")
+#: ``XPASS`` when it did not; ``error`` when its job could not run; ``skipped`` when
+#: the law could not be tested (e.g. sampling of delta components only), never a pass.
+RESULTS = ("error", "FAIL", "XPASS", "not run", "warn", "xfail", "skipped", "pass")
 #: Results that make the report's outcome a failure (exit 1).
 FAILING = ("FAIL", "XPASS")
 
@@ -87,6 +88,8 @@ def check_result(rec, expected=False):
     if rec.get("status") != "ok":
         return "error"
     verdict = rec.get("verdict") or ("pass" if rec.get("passed") else "fail")
+    if verdict == "skipped":
+        return "skipped"
     if expected:
         return "xfail" if verdict == "fail" else "XPASS"
     return {"pass": "pass", "warn": "warn"}.get(verdict, "FAIL")

@@ -20,8 +20,8 @@ import time
 
 from ..io import MANIFEST, check_output_dir, warn
 from . import jobs as _jobs
-from .executors import check_executor, make_executor
-from .folder import check_folder, remove_job_folder
+from .executors import JobCrashed, JobTimedOut, check_executor, make_executor
+from .folder import check_folder, remove_job_folder, write_mark, written_figures
 from .lock import FolderLock
 from .results import write_results
 
@@ -88,7 +88,9 @@ def execute(job_list, out, executor, progress=True, interrupt_after=None, warn_=
             for fut in done:
                 job = running.pop(fut)
                 try:
-                    res = fut.result()
+                    res = executor.result(fut)
+                except (JobCrashed, JobTimedOut) as exc:
+                    res = _failed(job, str(exc))
                 except Exception as exc:          # the worker itself died
                     res = _failed(job, f"worker failed: {type(exc).__name__}: {exc}")
                 results[job["hash"]] = res
@@ -169,7 +171,8 @@ def prune_stale_jobs(out, job_list):
 
 
 def run_report(spec, out=None, executor="local", scheduler=None, workers=None, progress=True,
-               interrupt_after=None, dask_processes=True, wait=False, force=False):
+               interrupt_after=None, dask_processes=True, wait=False, force=False,
+               job_timeout=None):
     """Run the report for a checked spec (:func:`~brdfkit.report.load_spec`).
 
     Writes ``out`` (default ``reports/<name>/``): ``results.json``, CSV tables,
@@ -180,11 +183,16 @@ def run_report(spec, out=None, executor="local", scheduler=None, workers=None, p
 
     Checked before any work (ParameterError): the executor arguments, that ``out``
     can be written, and that it is empty or a brdfkit report's unless ``force``
-    (:mod:`.folder`: brdfkit removes only files it wrote).  Raises :class:`~brdfkit.errors.FolderBusy` when another run
+    (:mod:`.folder`: brdfkit removes only files it wrote).  ``job_timeout`` (seconds,
+    default the spec's ``job_timeout``): a job running longer is killed and fails
+    alone.  Raises :class:`~brdfkit.errors.FolderBusy` when another run
     holds ``out`` (unless ``wait``).
     """
     from .html import write_html
     check_executor(executor, scheduler, workers)
+    if job_timeout is not None:
+        from .spec import check_job_timeout
+        check_job_timeout(job_timeout)
     if executor == "local":
         # The workers run here: a variant that cannot start here (no GPU for cuda_*, no
         # libLLVM) is an EnvironmentProblem now, not a failure of every job.
@@ -192,12 +200,14 @@ def run_report(spec, out=None, executor="local", scheduler=None, workers=None, p
     out = check_output_dir(out or default_out(spec))
     check_folder(out, force)
     with FolderLock(out, wait=wait):
+        write_mark(out, written_figures(out))        # the folder is a report from now on
         _remove_temporaries(out)
         t0 = time.perf_counter()
         job_list = _jobs.plan(spec)
         kwargs = {"processes": dask_processes} if executor == "dask" else {}
+        timeout = job_timeout if job_timeout is not None else spec.get("job_timeout")
         ex = make_executor(executor, spec["variant"], workers, scheduler,
-                           plugins=spec.get("plugins", ()), **kwargs)
+                           plugins=spec.get("plugins", ()), job_timeout=timeout, **kwargs)
         interrupted = False
         try:
             try:

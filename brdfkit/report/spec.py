@@ -6,6 +6,7 @@ Keys (all optional but ``materials``; defaults from the shipped ``default.toml``
     variant = "llvm_ad_rgb"            # a JIT variant: llvm_ad_* or cuda_ad_*
     plugins = ["my_bsdf.py"]           # your Python plugin files (relative to this file)
     seeds = [0]                        # checks run once per seed; renders use the first
+    job_timeout = 3600                 # seconds; a job past it is killed and fails alone
     materials = ["lambert", {name = "sharp", bsdf = {type = "phong", exponent = 500}}]
     scenes = ["directional", "point"]  # names or XML paths
     checks = ["energy", "reciprocity", "sampling", "finite"]
@@ -129,7 +130,9 @@ REPORT_VARIANTS = tuple(v for v in SUPPORTED_VARIANTS if not v.startswith("scala
 
 DEFAULT_SPEC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                             "data", "default.toml")
-KNOWN = {"name", "variant", "plugins", "seeds", "materials", "scenes", "checks", "studies",
+#: The longest job timeout a spec or --job-timeout may set: a week.
+MAX_JOB_TIMEOUT = 7 * 24 * 3600
+KNOWN = {"name", "variant", "plugins", "seeds", "job_timeout", "materials", "scenes", "checks", "studies",
          "render", "tolerances", "expected_failures", "references"}
 
 
@@ -173,7 +176,8 @@ def check_spec(user, text="", default_name="report", base_dir=None, extra_plugin
     spec["expected_failures"] = user.get("expected_failures", {})
     default_refs = spec.pop("references", {})
     spec["references"] = user.get("references", {})
-    for key in ("variant", "plugins", "seeds", "materials", "scenes", "checks", "studies"):
+    for key in ("variant", "plugins", "seeds", "job_timeout", "materials", "scenes", "checks",
+                "studies"):
         if key in user:
             spec[key] = user[key]
     for table in ("render", "tolerances"):
@@ -394,6 +398,7 @@ def _validate(spec, base_dir=None, extra_plugins=(), default_xfail=None, default
     if not isinstance(seeds, list) or not seeds or \
             not all(isinstance(s, int) and s >= 0 for s in seeds):
         raise ParameterError("seeds", seeds, "a non-empty list of integers >= 0")
+    check_job_timeout(spec["job_timeout"], "job_timeout")
     if not isinstance(spec["materials"], list) or not spec["materials"]:
         raise ParameterError("materials", spec["materials"], "a non-empty list")
     spec["materials"] = [_material(m, base_dir) for m in spec["materials"]]
@@ -422,6 +427,15 @@ def _validate(spec, base_dir=None, extra_plugins=(), default_xfail=None, default
     if not isinstance(sig, (int, float)) or not 0 < sig < 1:
         raise ParameterError("tolerances.significance", sig, "a probability in (0, 1)")
     _probe(spec, study_materials)
+
+
+def check_job_timeout(value, param="--job-timeout"):
+    """Raise ParameterError unless ``value`` is a number of seconds in (0, a week]."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not 0 < value <= MAX_JOB_TIMEOUT:
+        raise ParameterError(param, value, f"a number of seconds in (0, {MAX_JOB_TIMEOUT}] "
+                                           "(a week)")
+    return float(value)
 
 
 def _built_variants():

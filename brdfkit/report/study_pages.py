@@ -259,7 +259,11 @@ def _select_candidates(cell, data):
         exact = " (the reference's BRDF)" if r.get("exact") else ""
         same = (f"<br><small>same BSDF as: {esc(', '.join(r['same_as']))}</small>"
                 if r.get("same_as") else "")
-        ok = r["error"] is not None and r["error"] <= data["tolerance"]
+        why = (r.get("fit") or {}).get("why")
+        if why:
+            same += (f"<br><small class='warn'>fit not usable, never recommended: "
+                     f"{esc(why)}</small>")
+        ok = r["error"] is not None and r["error"] <= data["tolerance"] and not why
         per = _plusminus(r.get("seconds_per_spp"), r.get("seconds_per_spp_spread"), 1e6)
         c = _plusminus(r.get("noise_constant"), r.get("noise_constant_se"))
         rows.append(

@@ -247,7 +247,8 @@ def fit_one(reference_material, max_theta=60.0, fit_kd=False, incidences=8, n_ou
         except Exception:           # parameters the plugin refuses: the fit failed anyway
             reason = reason or f"the fitted parameters are not a valid {m.name}"
     return fit_record(reference_material, m, values, tint, spec, predicted, res, reason,
-                      curve_t, residual, max_theta=max_theta, alpha=alpha)
+                      curve_t, residual, max_theta=max_theta, alpha=alpha,
+                      at_bound=at_bound(res.x, layout.bounds, layout.names))
 
 
 def fit_record(reference_material, model, values, tint, spec, predicted, res, reason,
@@ -266,6 +267,19 @@ def fit_record(reference_material, model, values, tint, spec, predicted, res, re
             "optimizer_message": str(res.message),
             "residual": {"theta_deg": [float(t) for t in curve_t], "relative_l2": residual},
             **extra}
+
+
+def at_bound(x, bounds, names, rel=1e-6):
+    """The names of the parameters an optimiser left at (within ``rel`` of) one of its
+    bounds: there the fit is the bound's, not the reference's (a lobe narrower than
+    the model can make, say)."""
+    out = []
+    for xi, (lo, hi), name in zip(x, bounds, names):
+        for b in (lo, hi):
+            if b is not None and np.isfinite(b) and abs(xi - b) <= rel * (1 + abs(b)):
+                out.append(name)
+                break
+    return out
 
 
 #: A fit whose relative loss (the squared L2 distance over the reference's own squared

@@ -136,14 +136,27 @@ def candidates(reference, seed=0, presets=True):
         f = _fit.fit_one(reference, fit_kd=True, seed=seed, model=m.name)
         spec = f["fitted_bsdf"]
         label = m.name + "".join(f"-{v}" for k, v in m.fit.fixed.items() if k == "form")
+        status = fit_status(f)
         out.append(Material(f"{label} (fitted)", spec))
+        out[-1].fit = status
         for form, other in (m.equivalents(models.params_of(spec)) if m.equivalents else ()):
             out.append(Material(f"{m.name}-{form} (fitted)", m.spec(**other)))
+            out[-1].fit = status
     for m, preset in (models.presets() if presets else ()):
         spec = m.spec(**preset.params)
         if models.is_microfacet(spec):
             out.append(resolve(preset.name))
     return out
+
+
+def fit_status(record):
+    """A candidate's fit: ``{"converged", "at_bound", "why"}``; ``why`` is None for a
+    fit that can stand for its reference (converged, no parameter at a bound)."""
+    bound = list(record.get("at_bound") or [])
+    why = record.get("not_converged_reason")
+    if why is None and bound:
+        why = f"{', '.join(bound)} at the bound of its range (the fit is the bound's)"
+    return {"converged": bool(record.get("converged")), "at_bound": bound, "why": why}
 
 
 # -- deduplication: equal BSDFs by their values on fixed direction pairs -------------
@@ -364,8 +377,10 @@ def _error_record(material, scene, exc):
 
 def _pick(rows, tolerance):
     """The cheapest row within ``tolerance``, ties (within the larger cost spread) to
-    the first (simplest); None if no row qualifies."""
-    ok = [r for r in rows if r["error"] <= tolerance and cost.finite_number(r["seconds"])]
+    the first (simplest); None if no row qualifies.  A fitted candidate whose fit did
+    not converge or left a parameter at a bound (``fit["why"]``) never qualifies."""
+    ok = [r for r in rows if r["error"] <= tolerance and cost.finite_number(r["seconds"])
+          and not (r.get("fit") or {}).get("why")]
     if not ok:
         return None
     cheapest = min(ok, key=lambda r: r["seconds"])
@@ -437,7 +452,7 @@ def run(config):
                              "noise_constant_se": shot["c_se"], "noise_spp": shot["half_spp"],
                              "noise_relmse": shot["relmse"],
                              "code_path": code_path(material), "same_as": same_as,
-                             "exact": exact,
+                             "exact": exact, "fit": getattr(material, "fit", None),
                              "_material": material, "_per": shot["seconds"] / shot["half_spp"]})
             cells.append({"reference": ref.name, "scene": str(scene),
                           "reference_bsdf": ref.spec,
@@ -575,7 +590,8 @@ def summary(data):
     if "candidates" in data and len(data["matrix"]) <= 1:
         lines.append(f"{'candidate':<28}{'mean dE2000':>12}{'s to target':>13}")
         lines += [f"{r['model'][:27]:<28}{r['error']:>12.2f}{_seconds(r['seconds']):>13}"
-                  for r in data["candidates"]]
+                  + (f"  fit not usable: {r['fit']['why']}" if (r.get("fit") or {}).get("why")
+                     else "") for r in data["candidates"]]
         rec = data["recommended"]
         lines.append(f"recommended: {rec['model'] if rec else 'none within the tolerance'}")
     else:

@@ -17,7 +17,9 @@ check's own queries are always ``fail``: no check passes while ignoring them.
 from dataclasses import dataclass, field
 from statistics import NormalDist
 
-VERDICTS = ("pass", "warn", "fail")
+#: Verdicts, best first.  ``skipped``: the law could not be tested (a BSDF made of
+#: delta components only has no pdf to test): not a failure, never a pass.
+VERDICTS = ("pass", "skipped", "warn", "fail")
 
 #: Practical tolerances (relative effect sizes), per check; see each check.
 DEFAULT_TOLERANCES = {"energy": 0.01, "sampling": 0.01, "reciprocity": 0.01}
@@ -60,7 +62,7 @@ class CheckResult:
     name : str
         ``"energy"``, ``"reciprocity"``, ``"sampling"`` or ``"finite"``.
     verdict : str
-        ``"pass"``, ``"warn"`` or ``"fail"``.
+        ``"pass"``, ``"skipped"`` (not tested), ``"warn"`` or ``"fail"``.
     summary : str
         The key figure, for one table cell.
     threshold : dict

@@ -342,8 +342,7 @@ def sampling(bsdf, angles=None, samples=1_000_000, res=48, seed=0, significance=
     query.require_jit()
     tol = DEFAULT_TOLERANCES["sampling"] if tolerance is None else float(tolerance)
     if bsdf.m_flags & int(mi.BSDFFlags.Delta):
-        return CheckResult("sampling", "pass", "skipped: delta components have no pdf to test",
-                           figures={"p_values": [], "skipped": True, "effects": []})
+        return _non_delta(bsdf, angles, samples, res, seed, significance, tol)
     angles = check_angles(default_angles(bsdf) if angles is None else angles)
     alpha = sidak(significance, tests_in(angles))
     rows, non_finite, cub, _ = sampling_table([bsdf], angles, samples, res, seed)
@@ -380,3 +379,71 @@ def sampling(bsdf, angles=None, samples=1_000_000, res=48, seed=0, significance=
                  "effects": findings, "samples": samples, "res": res,
                  "non_finite_values": non_finite,
                  "cubature_evaluations": int(cub.evaluations)})
+
+
+_NON_DELTA = {}
+
+
+def _delta_bits():
+    return int(mi.BSDFFlags.Delta) | int(mi.BSDFFlags.Delta1D)
+
+
+def non_delta(bsdf):
+    """``bsdf`` without its delta components, as a BSDF: every query runs with the
+    context's type mask excluding delta lobes, which Mitsuba's BSDFs honour in
+    ``sample``, ``eval`` and ``pdf`` alike (a blend passes the mask to its nested
+    BSDFs), so that the rest is sampled, and its pdf reported, as the BSDF does it;
+    the delta lobes' share of the samples is then simply not drawn.  The class is
+    made once per variant (``mi.BSDF`` is the current variant's)."""
+    cls = _NON_DELTA.get(mi.variant())
+    if cls is None:
+        class NonDelta(mi.BSDF):
+            def __init__(self, inner):
+                mi.BSDF.__init__(self, mi.Properties())
+                self.inner = inner
+                self.m_flags = int(inner.m_flags) & ~_delta_bits()
+                self.m_components = [inner.flags(i) for i in range(inner.component_count())
+                                     if not inner.flags(i) & _delta_bits()]
+
+            def _ctx(self, ctx):
+                return mi.BSDFContext(ctx.mode, int(ctx.type_mask) & ~_delta_bits(),
+                                      ctx.component)
+
+            def sample(self, ctx, si, sample1, sample2, active=True):
+                return self.inner.sample(self._ctx(ctx), si, sample1, sample2, active)
+
+            def eval(self, ctx, si, wo, active=True):
+                return self.inner.eval(self._ctx(ctx), si, wo, active)
+
+            def pdf(self, ctx, si, wo, active=True):
+                return self.inner.pdf(self._ctx(ctx), si, wo, active)
+
+            def eval_pdf(self, ctx, si, wo, active=True):
+                return self.inner.eval_pdf(self._ctx(ctx), si, wo, active)
+
+            def traverse(self, callback):
+                pass
+
+            def to_string(self):
+                return f"NonDelta[{self.inner}]"
+        cls = _NON_DELTA[mi.variant()] = NonDelta
+    return cls(bsdf)
+
+
+def _non_delta(bsdf, angles, samples, res, seed, significance, tol):
+    """The sampling check of a BSDF with delta components: its non-delta components
+    tested together (:func:`non_delta`); ``skipped`` when every component is a delta
+    (nothing has a pdf to test)."""
+    delta = _delta_bits()
+    parts = [i for i in range(bsdf.component_count()) if not bsdf.flags(i) & delta]
+    if not parts:
+        return CheckResult("sampling", "skipped", "skipped: only delta components (no pdf "
+                           "to test)", figures={"p_values": [], "skipped": True,
+                                                "effects": []})
+    r = sampling(non_delta(bsdf), angles, samples, res, seed, significance, tol)
+    skipped = bsdf.component_count() - len(parts)
+    figures = dict(r.figures, tested_components=parts, delta_components=skipped)
+    return CheckResult("sampling", r.verdict,
+                       f"{r.summary} (non-delta components {', '.join(map(str, parts))}; "
+                       f"{skipped} delta component{'s' if skipped > 1 else ''} not tested)",
+                       threshold=r.threshold, figures=figures)
