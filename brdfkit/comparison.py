@@ -47,16 +47,18 @@ def check_distinct_names(materials, param="materials"):
         seen[key] = m.name
 
 
-def compare_to_reference(image, ref, label, folder, mask=None):
+def compare_to_reference(image, ref, label, folder, mask=None, legend=True):
     """Metrics of ``image`` against ``ref`` over the pixels of ``mask`` (where the
     material is seen, :func:`brdfkit.render.material_mask`; all pixels when None);
     writes ``folder/difference.png``, the ΔE2000 map on the fixed scale of
-    :func:`brdfkit.plots.difference_image`."""
+    :func:`brdfkit.plots.difference_image` (``legend``: its label and colour bar in
+    the image; a page gives one legend for all its maps instead)."""
     image, ref = np.asarray(image, np.float64), np.asarray(ref, np.float64)
     bad = ~(np.isfinite(image).all(axis=-1) & np.isfinite(ref).all(axis=-1))
     de = _metrics.delta_e2000_map(np.where(bad[..., None], 0.0, image),
                                   np.where(bad[..., None], 0.0, ref), mask)
-    plots.save_image(plots.difference_image(np.where(bad, np.nan, de), mask, label),
+    plots.save_image(plots.difference_image(np.where(bad, np.nan, de), mask, label,
+                                            legend=legend),
                      os.path.join(folder, "difference.png"))
     if bad.any():       # a metric of an image with NaN is NaN: said, not hidden
         de = None

@@ -105,11 +105,20 @@ def _magma_lut():
     return np.round(plt.get_cmap("magma")(np.linspace(0, 1, 256))[:, :3] * 255).astype(np.uint8)
 
 
-def difference_image(err, mask=None, label=None, scale=DELTA_E_SCALE):
+def scale_css(n=9):
+    """The difference maps' colour scale as a CSS ``linear-gradient`` (for a page's one
+    legend of every map, :data:`DELTA_E_SCALE`)."""
+    stops = ", ".join("#{:02x}{:02x}{:02x} {:.0f}%".format(*c, 100 * i / (n - 1))
+                      for i, c in enumerate(_magma_lut()[np.linspace(0, 255, n).astype(int)]))
+    return f"linear-gradient(to right, {stops})"
+
+
+def difference_image(err, mask=None, label=None, scale=DELTA_E_SCALE, legend=True):
     """A false-colour map (uint8 RGB) of the per-pixel ΔE2000 ``err`` (H, W) on the
-    fixed scale [0, ``scale``] (magma), with a labelled colour bar under it and
-    ``label`` over it: pixels outside ``mask`` (where the material is not seen) light
-    grey, non-finite ones magenta.  Drawn directly (no matplotlib figure: a report
+    fixed scale [0, ``scale``] (magma): pixels outside ``mask`` (where the material is
+    not seen) light grey, non-finite ones magenta; with ``legend``, ``label`` over it
+    and a labelled colour bar under it (a page that shows many maps gives one legend
+    for all, :func:`scale_css`).  Drawn directly (no matplotlib figure: a report
     draws one per render), magnified to at least 256 pixels across."""
     from PIL import Image, ImageDraw, ImageFont
     err = np.asarray(err, np.float64)
@@ -122,6 +131,8 @@ def difference_image(err, mask=None, label=None, scale=DELTA_E_SCALE):
     rgb[~np.isfinite(err)] = (255, 0, 255)
     k = max(1, math.ceil(256 / w))
     rgb = np.repeat(np.repeat(rgb, k, axis=0), k, axis=1)
+    if not legend:
+        return np.ascontiguousarray(rgb)
     font = ImageFont.truetype(matplotlib.font_manager.findfont("DejaVu Sans"), 11)
     top, bar, below = (16 if label else 2), 10, 16
     canvas = Image.new("RGB", (w * k + 8, top + h * k + 4 + bar + below), "white")

@@ -217,6 +217,34 @@ EXPECTED_FAILURES = {
 NON_FINITE_ONLY = {"broken_nan_grazing": {"energy", "reciprocity", "sampling"}}
 
 
+#: A plugin file (its source) registering ``aborting_bsdf``, whose every query calls
+#: ``os.abort()``, and ``hanging_bsdf``, whose every query sleeps for an hour: faults
+#: that take a process down or hold it, which a report and ``check`` must survive.
+CRASHING_PLUGINS = '''
+import os, time
+import mitsuba as mi
+
+class Aborting(mi.BSDF):
+    def __init__(self, props):
+        mi.BSDF.__init__(self, props)
+        self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
+        self.m_components = [self.m_flags]
+    def eval(self, ctx, si, wo, active=True):
+        os.abort()
+    pdf = eval_pdf = sample = eval
+    def traverse(self, callback):
+        pass
+
+class Hanging(Aborting):
+    def eval(self, ctx, si, wo, active=True):
+        time.sleep(3600)
+    eval_pdf = sample = pdf = eval
+
+mi.register_bsdf("aborting_bsdf", lambda props: Aborting(props))
+mi.register_bsdf("hanging_bsdf", lambda props: Hanging(props))
+'''
+
+
 def register():
     """Register the broken BSDFs for the current variant; returns their names."""
     for name, cls in _classes().items():

@@ -3,6 +3,7 @@ makes it 1, --tolerance moves the line, a bad tolerance is exit 2."""
 
 import json
 
+import broken_bsdfs
 import pytest
 
 from brdfkit.cli import main
@@ -57,25 +58,6 @@ def test_ctrl_c_during_check_writes_the_finished_materials_to_the_json(tmp_path,
     assert "1 of 2 materials checked" in capsys.readouterr().err
 
 
-ABORTING_PLUGIN = '''
-import os
-import mitsuba as mi
-
-class Aborting(mi.BSDF):
-    def __init__(self, props):
-        mi.BSDF.__init__(self, props)
-        self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
-        self.m_components = [self.m_flags]
-    def eval(self, ctx, si, wo, active=True):
-        os.abort()
-    pdf = eval_pdf = sample = eval
-    def traverse(self, callback):
-        pass
-
-mi.register_bsdf("aborting_bsdf", lambda props: Aborting(props))
-'''
-
-
 @pytest.mark.slow
 def test_a_plugin_that_aborts_fails_its_material_alone_and_the_rest_is_written(tmp_path,
                                                                                capsys):
@@ -83,7 +65,7 @@ def test_a_plugin_that_aborts_fails_its_material_alone_and_the_rest_is_written(t
     is its own material's error (naming the signal), the others are printed and
     written."""
     plug = tmp_path / "abort_plug.py"
-    plug.write_text(ABORTING_PLUGIN)
+    plug.write_text(broken_bsdfs.CRASHING_PLUGINS)
     js = tmp_path / "out.json"
     code = main(["check", "--import", str(plug), "lambert", "aborting_bsdf", "phong-brdf",
                  "--json", str(js)])

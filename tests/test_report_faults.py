@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 
+import broken_bsdfs
 import pytest
 
 from brdfkit.cli import main
@@ -736,39 +737,9 @@ def test_the_local_pool_fails_a_crashed_or_hung_job_alone_and_goes_on():
         ex.close()
 
 
-ABORTING = '''
-import os, time
-import mitsuba as mi
-
-class Aborting(mi.BSDF):
-    def __init__(self, props):
-        mi.BSDF.__init__(self, props)
-        self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
-        self.m_components = [self.m_flags]
-    def eval(self, ctx, si, wo, active=True):
-        os.abort()
-    def pdf(self, ctx, si, wo, active=True):
-        os.abort()
-    def eval_pdf(self, ctx, si, wo, active=True):
-        os.abort()
-    def sample(self, ctx, si, s1, s2, active=True):
-        os.abort()
-    def traverse(self, callback):
-        pass
-
-class Hanging(Aborting):
-    def eval(self, ctx, si, wo, active=True):
-        time.sleep(3600)
-    eval_pdf = sample = pdf = eval
-
-mi.register_bsdf("aborting_bsdf", lambda props: Aborting(props))
-mi.register_bsdf("hanging_bsdf", lambda props: Hanging(props))
-'''
-
-
 @pytest.mark.slow
 def test_an_aborting_and_a_hanging_plugin_fail_their_jobs_alone(tmp_path):
-    plug = write(tmp_path, "bad.py", ABORTING)
+    plug = write(tmp_path, "bad.py", broken_bsdfs.CRASHING_PLUGINS)
     spec = write(tmp_path, "s.toml", 'materials = ["lambert", "aborting_bsdf", "hanging_bsdf", '
                  '"phong-brdf"]\nscenes = []\nchecks = ["finite"]\nstudies = []\n'
                  f'plugins = ["{os.path.basename(plug)}"]\njob_timeout = 6\n'

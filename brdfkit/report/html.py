@@ -338,10 +338,19 @@ def _renders_table(doc, m):
             mets.append("<td></td>")
     rows = f"<tr><th></th>{''.join(heads)}</tr><tr><th>render</th>{''.join(imgs)}</tr>"
     if ref:
-        rows += (f"<tr><th>difference to {esc(ref)} (ΔE2000, one scale; grey: not "
-                 f"the material)</th>{''.join(diffs)}"
+        rows += (f"<tr><th>difference to {esc(ref)}{delta_e_legend()}</th>{''.join(diffs)}"
                  f"</tr><tr><th>metrics</th>{''.join(mets)}</tr>")
     return f'<table class="renders">{rows}</table>'
+
+
+def delta_e_legend():
+    """The one legend of every difference map: ΔE2000 on the fixed scale of
+    :func:`brdfkit.plots.difference_image`, grey where the material is not seen."""
+    top = plots.DELTA_E_SCALE
+    return (f'<div class="scale"><span class="bar" style="background: {plots.scale_css()}">'
+            f'</span><span class="ticks"><span>0</span><span>{top / 2:g}</span>'
+            f'<span>≥ {top:g}</span></span><small>ΔE2000, one scale for every map; '
+            f'<span class="outside">grey</span>: not the material</small></div>')
 
 
 def _reference_name(doc, m):

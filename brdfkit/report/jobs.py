@@ -331,7 +331,7 @@ def _run_render(job, tmp, out):
         ref = read_exr(os.path.join(out, "jobs", job["deps"][0], "image.exr"))
         data["metrics"] = compare_to_reference(
             res.image, ref, f"{p['material']['name']} vs {_reference_name(out, job)}", tmp,
-            mask=res.mask)
+            mask=res.mask, legend=False)          # the page gives one legend for all
         files["difference"] = "difference.png"
     return data, files
 
