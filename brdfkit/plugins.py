@@ -4,16 +4,20 @@
 A plugin file is named on the command line (``--import FILE.py``, repeatable, on
 every command that loads materials) or in a report spec (``plugins = [...]``,
 paths relative to the spec file).  :func:`plugin_record` reads one into a plain
-dict (name, absolute path, SHA-256 and source text), which report jobs carry, so
-that a changed file changes their hashes and a worker anywhere (a local process,
-a Dask worker) runs exactly the text that was hashed.  :func:`ensure_imported`
+dict (name, absolute path, SHA-256 and source text, and the SHA-256 of every local
+module it imports, :func:`brdfkit.inputs.plugin_modules`), which report jobs carry,
+so that a changed file or module changes their hashes and a worker anywhere (a local
+process, a Dask worker) runs exactly the text that was hashed.  A plugin runs with
+its folder first on ``sys.path``, as Python runs a script.  :func:`ensure_imported`
 runs each record once per process and variant.
 """
 
 import hashlib
 import os
+import sys
 
 from .errors import ParameterError
+from .inputs import plugin_modules
 
 #: ``__name__`` a plugin file runs under (so ``if __name__ == "__main__"`` blocks stay off).
 RUN_NAME = "__brdfkit_import__"
@@ -35,8 +39,12 @@ def plugin_record(path, base_dir=None, param="--import"):
         source = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ParameterError(param, text, f"a UTF-8 Python file ({exc})") from None
-    return {"name": os.path.basename(full), "path": os.path.abspath(full),
-            "sha256": hashlib.sha256(raw).hexdigest(), "source": source}
+    rec = {"name": os.path.basename(full), "path": os.path.abspath(full),
+           "sha256": hashlib.sha256(raw).hexdigest(), "source": source}
+    modules = plugin_modules(full, source)
+    if modules:       # the local modules it imports: an edited one changes the record
+        rec["modules"] = modules
+    return rec
 
 
 #: ``(variant, BSDF name)`` of every name users' plugin files registered in this process.
@@ -81,6 +89,11 @@ def run_record(record, param="--import"):
         _registered.add((mi.variant(), name))
 
     mi.register_bsdf = checked_register
+    # As Python runs a script: its folder first on sys.path, so that it imports the
+    # modules beside it (whose contents are in the record's ``modules``).
+    folder = os.path.dirname(path)
+    if folder not in sys.path:
+        sys.path.insert(0, folder)
     try:
         exec(compile(record["source"], path, "exec"), namespace)
     except ParameterError:

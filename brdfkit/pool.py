@@ -74,6 +74,7 @@ def _worker_main(conn, initializer, initargs):
         if task is None:
             return
         fn, args = task
+        conn.send(("started", None))          # the job's clock starts now, not at spawn
         try:
             reply = ("ok", fn(*args))
         except BaseException as exc:          # reported as the job's error, not lost
@@ -91,7 +92,7 @@ class _Worker:
                                 daemon=True)
         self.proc.start()
         child.close()
-        self.task = None                 # (future, started) while running one
+        self.task = None                 # (future, started or None) while it has one
 
     def kill(self):
         if self.proc.is_alive():
@@ -140,7 +141,7 @@ class ProcessPool:
                     w.kill()
                     w = self._pool[i] = self._start()
                     w.conn.send((fn, args))
-                w.task = (fut, time.monotonic())
+                w.task = (fut, None)
 
     def _replace(self, i, error):
         w = self._pool[i]
@@ -156,8 +157,9 @@ class ProcessPool:
         if not busy:
             return
         now = time.monotonic()
-        if self.job_timeout:
-            deadline = min(w.task[1] + self.job_timeout for _, w in busy)
+        started = [w.task[1] for _, w in busy if w.task[1] is not None]
+        if self.job_timeout and started:
+            deadline = min(started) + self.job_timeout
             timeout = max(0.0, min(timeout, deadline - now))
         ready = wait([w.conn for _, w in busy] + [w.proc.sentinel for _, w in busy], timeout)
         for i, w in busy:
@@ -169,6 +171,9 @@ class ProcessPool:
                     self._replace(i, JobCrashed(f"the worker process running this job "
                                                 f"{_signal_text(w.proc.exitcode)}"))
                     continue
+                if status == "started":
+                    w.task = (w.task[0], time.monotonic())
+                    continue
                 fut, w.task = w.task[0], None
                 if status == "ok":
                     fut.set_result(value)
@@ -178,7 +183,8 @@ class ProcessPool:
                 w.proc.join(5)
                 self._replace(i, JobCrashed(f"the worker process running this job "
                                             f"{_signal_text(w.proc.exitcode)}"))
-            elif self.job_timeout and time.monotonic() - w.task[1] >= self.job_timeout:
+            elif self.job_timeout and w.task[1] is not None and \
+                    time.monotonic() - w.task[1] >= self.job_timeout:
                 self._replace(i, JobTimedOut(f"ran past the job timeout of "
                                              f"{self.job_timeout:g} s (--job-timeout); "
                                              f"its worker was killed"))

@@ -19,7 +19,7 @@ from typing import Optional
 
 import numpy as np
 
-from . import scenes
+from . import inputs, scenes
 from .errors import ParameterError
 from .io import atomic_path, atomic_write_json
 
@@ -245,11 +245,16 @@ def read_exr(path):
 
 
 def reference_key(scene, material, res, spp, seed=0, scene_params=None):
-    """Cache key of a reference render: the scene XML with the material, and settings."""
+    """Cache key of a reference render: the scene XML with the material, the content of
+    every file they name (:mod:`brdfkit.inputs`), and settings."""
     import mitsuba as mi
     text = scenes.scene_xml(scene, material)
-    blob = json.dumps({"xml": text, "res": res, "spp": spp, "seed": seed,
-                       "params": scene_params or {}, "variant": mi.variant()}, sort_keys=True)
+    key = {"xml": text, "res": res, "spp": spp, "seed": seed,
+           "params": scene_params or {}, "variant": mi.variant()}
+    files = inputs.digest(text, inputs.search_dirs(scenes.path_of(scene)))
+    if files:           # every file the scene and material read (textures, meshes)
+        key["files"] = files
+    blob = json.dumps(key, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 

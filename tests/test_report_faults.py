@@ -720,7 +720,7 @@ def test_the_local_pool_fails_a_crashed_or_hung_job_alone_and_goes_on():
     import math
 
     from brdfkit.report.executors import JobCrashed, JobTimedOut, LocalExecutor
-    ex = LocalExecutor("llvm_ad_rgb", workers=2, job_timeout=4)
+    ex = LocalExecutor("llvm_ad_rgb", workers=2, job_timeout=2)
     try:
         crash, hang = ex.submit(os.abort), ex.submit(time.sleep, 120)
         fine = [ex.submit(math.sqrt, 4.0 * k * k) for k in range(1, 7)]
@@ -730,7 +730,7 @@ def test_the_local_pool_fails_a_crashed_or_hung_job_alone_and_goes_on():
         assert time.monotonic() - t0 < 60
         with pytest.raises(JobCrashed, match=r"killed by signal SIGABRT \(6\)"):
             ex.result(crash)
-        with pytest.raises(JobTimedOut, match="job timeout of 4 s"):
+        with pytest.raises(JobTimedOut, match="job timeout of 2 s"):
             ex.result(hang)
         assert [ex.result(f) for f in fine] == [2.0 * k for k in range(1, 7)]
     finally:
@@ -742,7 +742,7 @@ def test_an_aborting_and_a_hanging_plugin_fail_their_jobs_alone(tmp_path):
     plug = write(tmp_path, "bad.py", broken_bsdfs.CRASHING_PLUGINS)
     spec = write(tmp_path, "s.toml", 'materials = ["lambert", "aborting_bsdf", "hanging_bsdf", '
                  '"phong-brdf"]\nscenes = []\nchecks = ["finite"]\nstudies = []\n'
-                 f'plugins = ["{os.path.basename(plug)}"]\njob_timeout = 6\n'
+                 f'plugins = ["{os.path.basename(plug)}"]\njob_timeout = 3\n'
                  '[render]\nreference = ""\n')
     doc = run_report(load_spec(spec), out=str(tmp_path / "out"), workers=2, progress=False)
     failures = {f["label"]: f["error"] for f in doc["failures"]}
@@ -750,7 +750,7 @@ def test_an_aborting_and_a_hanging_plugin_fail_their_jobs_alone(tmp_path):
     assert any("aborting" in label for label in failures)
     assert any("hanging" in label for label in failures)
     assert all(
-        ("SIGABRT" in e) if "aborting" in label else ("job timeout of 6 s" in e)
+        ("SIGABRT" in e) if "aborting" in label else ("job timeout of 3 s" in e)
         for label, e in failures.items()), failures
     ok = {m["name"]: m.get("result") for m in doc["materials"]}
     assert ok["lambert"] == "pass" and ok["phong-brdf"] == "pass", ok
@@ -768,3 +768,52 @@ def test_a_bad_job_timeout_is_refused_naming_it(tmp_path, bad, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "--job-timeout" in err[0]
         assert not os.path.exists(tmp_path / "o" / "jobs")
+
+
+# -- caches see every file a job reads -------------------------------------------------------
+
+def _texture(path, value):
+    import mitsuba as mi
+    import numpy as np
+    mi.Bitmap(np.full((4, 4, 3), value, dtype=np.float32)).write(str(path))
+
+
+def test_a_rewritten_texture_or_plugin_module_changes_the_jobs_that_read_it(tmp_path,
+                                                                              monkeypatch):
+    from brdfkit.report.jobs import plan
+    monkeypatch.chdir(tmp_path)
+    _texture(tmp_path / "tex.exr", 0.2)
+    (tmp_path / "helper.py").write_text("VALUE = 0.5\n")
+    (tmp_path / "plug.py").write_text(
+        "import helper\nimport mitsuba as mi\n\n"
+        "def make(props):\n    return mi.load_dict({'type': 'diffuse', "
+        "'reflectance': helper.VALUE})\n\n"
+        "mi.register_bsdf('helper_diffuse', make)\n")
+    text = ('plugins = ["plug.py"]\nscenes = ["point"]\nchecks = ["energy"]\nstudies = []\n'
+            'materials = [{name = "textured", bsdf = {type = "diffuse", reflectance = '
+            '{type = "bitmap", filename = "tex.exr"}}}, "lambert", "helper_diffuse"]\n'
+            '[render]\nreference = ""\n')
+
+    def hashes():
+        return {j["label"]: j["hash"] for j in plan(load_spec(write(tmp_path, "s.toml", text)))}
+    before = hashes()
+    _texture(tmp_path / "tex.exr", 0.9)
+    after_texture = hashes()
+    changed = {k for k in before if before[k] != after_texture[k]}
+    assert changed == {k for k in before if "textured" in k}, changed
+    (tmp_path / "helper.py").write_text("VALUE = 0.7\n")
+    after_module = hashes()
+    # every job carries the plugin records, as for an edited plugin file
+    assert all(after_module[k] != after_texture[k] for k in before)
+    assert hashes() == after_module                      # nothing else moves them
+
+
+def test_the_cached_reference_render_sees_its_texture(tmp_path, monkeypatch, llvm_rgb):
+    from brdfkit.materials import resolve
+    from brdfkit.render import reference_key
+    monkeypatch.chdir(tmp_path)
+    _texture(tmp_path / "tex.exr", 0.2)
+    m = resolve('{"type": "diffuse", "reflectance": {"type": "bitmap", "filename": "tex.exr"}}')
+    k1 = reference_key("point", m, 16, 16)
+    _texture(tmp_path / "tex.exr", 0.9)
+    assert reference_key("point", m, 16, 16) != k1

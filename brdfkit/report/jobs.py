@@ -47,16 +47,31 @@ def make_job(kind, label, params, deps=()):
             "hash": job_hash(kind, params, deps)}
 
 
-def _material_params(material):
-    # The spec is self-contained (an XML material carries its <bsdf> element's text).
-    return {"name": material.name, "spec": material.spec}
+def _material_params(material, scene=None):
+    """The spec (self-contained: an XML material carries its <bsdf> element's text),
+    and the SHA-256 of every file it names (textures, spectra: :mod:`brdfkit.inputs`),
+    resolved as in ``scene`` (its folder first) or as a check loads it; ``files``
+    only where it names some, so that other jobs' hashes do not change."""
+    from .. import inputs, scenes
+    out = {"name": material.name, "spec": material.spec}
+    files = inputs.digest(material.spec, inputs.search_dirs(
+        scenes.path_of(scene) if scene is not None else None))
+    if files:
+        out["files"] = files
+    return out
 
 
 def _scene_params(scene):
-    from .. import scenes
+    """The scene's XML text and the SHA-256 of every file it names (meshes, textures,
+    environment maps, included XML: :mod:`brdfkit.inputs`)."""
+    from .. import inputs, scenes
     path = scenes.path_of(scene)
     with open(path, encoding="utf-8") as f:
-        return {"scene": scene, "path": path, "text": f.read()}
+        out = {"scene": scene, "path": path, "text": f.read()}
+    files = inputs.digest(out["text"], inputs.search_dirs(path))
+    if files:
+        out["files"] = files
+    return out
 
 
 def _study_settings(params):
@@ -75,6 +90,17 @@ def _study_scene_texts(cfg):
         value = getattr(cfg, field, None)
         names += [value] if isinstance(value, str) else list(value or ())
     return {str(n): _scene_params(n)["text"] for n in dict.fromkeys(names)}
+
+
+def _study_scene_files(cfg):
+    """``{scene: {file: SHA-256}}`` of the files the study's scenes name (only scenes
+    that name some)."""
+    names = []
+    for field in ("scene", "scenes"):
+        value = getattr(cfg, field, None)
+        names += [value] if isinstance(value, str) else list(value or ())
+    out = {str(n): _scene_params(n).get("files") for n in dict.fromkeys(names)}
+    return {k: v for k, v in out.items() if v}
 
 
 def plan(spec):
@@ -108,7 +134,7 @@ def plan(spec):
             continue
         for scene in spec["scenes"]:
             job = job_("reference", f"reference {ref.name} in {scene}",
-                       {"variant": variant, "material": _material_params(ref),
+                       {"variant": variant, "material": _material_params(ref, scene),
                         "scene": _scene_params(scene), "spp": r["reference_spp"],
                         "res": r["res"], "seed": seeds[0]})
             refs[key, scene] = job["hash"]
@@ -126,7 +152,7 @@ def plan(spec):
             key = (ref_key[m.name], scene)
             deps = [refs[key]] if key in refs else []
             jobs.append(job_("render", f"{m.name} in {scene}",
-                             {"variant": variant, "material": mp,
+                             {"variant": variant, "material": _material_params(m, scene),
                               "scene": _scene_params(scene), "spp": r["spp"],
                               "res": r["res"], "seed": seeds[0]}, deps))
     studies = spec["studies"]
@@ -142,6 +168,9 @@ def plan(spec):
             params["scenes"] = list(spec["scenes"])
         cfg = _study_config(params, spec["materials"])
         params["scene_texts"] = _study_scene_texts(cfg)
+        scene_files = _study_scene_files(cfg)
+        if scene_files:
+            params["scene_files"] = scene_files
         # A study that splits into parts (``parts``/``run_part``/``merge``) runs each part
         # as its own job, in parallel; the study job merges them and draws the figures.
         deps = []
