@@ -44,6 +44,10 @@ BUILTINS = [
     {"type": "blendbsdf", "weight": 0.3, "a": {"type": "diffuse"}, "b": {"type": "plastic"}},
     {"type": "blendbsdf", "weight": 0.5, "a": {"type": "roughdielectric"},
      "b": {"type": "dielectric"}},
+    # one-sided, queried from below: samples with NaN weight and NaN pdf ("no sample",
+    # test_a_no_sample_with_nan_weight_never_reaches_an_integrators_result)
+    {"type": "blendbsdf", "weight": 0.5, "a": {"type": "diffuse"},
+     "b": {"type": "roughconductor", "alpha": 0.3}},
 ]
 
 
@@ -97,8 +101,12 @@ def test_beckmann_monte_carlo_over_quadrature_is_the_g1_ratio(llvm_rgb, alpha):
 
 
 @pytest.mark.slow
-def test_blendbsdf_of_one_sided_bsdfs_gives_nan_weights_below_the_surface(llvm_rgb):
-    """Raw Mitsuba first (no validator), then the validator's verdicts."""
+def test_blendbsdf_of_one_sided_bsdfs_gives_no_samples_with_nan_weights_below_the_surface(
+        llvm_rgb):
+    """Raw Mitsuba first (no validator): below the surface the blend's samples that pick
+    the conductor have weight NaN and pdf NaN ("no sample", which no integrator uses:
+    test_a_no_sample_with_nan_weight_never_reaches_an_integrators_result); then the
+    validator's verdicts: nothing fails."""
     spec = {"type": "blendbsdf", "weight": 0.3, "a": {"type": "diffuse"},
             "b": {"type": "roughconductor"}}
     b = mi.load_dict(spec)
@@ -106,11 +114,12 @@ def test_blendbsdf_of_one_sided_bsdfs_gives_nan_weights_below_the_surface(llvm_r
     u = np.array([0.05, 0.17, 0.5, 0.9])           # the first two pick roughconductor
     s = query.sample(b, wi, u, np.stack([u, u[::-1]], -1))
     assert np.isnan(s["weight"][:, :2]).all() and (s["weight"][:, 2:] == 0).all()
+    assert np.isnan(s["pdf"][:2]).all()
     alone = query.sample(mi.load_dict(spec["b"]), wi, u / 0.3, np.stack([u, u[::-1]], -1))
     assert (alone["weight"] == 0).all()            # roughconductor alone: no sample, weight 0
     results = validate(b, significance=TEST_SIGNIFICANCE)
-    assert {k for k, r in results.items() if r.verdict == "fail"} == {"finite"}
-    assert results["finite"].figures["first_bad"]["method"] == "sample"
+    assert not {k for k, r in results.items() if r.verdict == "fail"}
+    assert results["finite"].figures["bad_count"] == 0
 
 
 def test_mitsuba_eta_squared_convention_in_each_transport_mode(llvm_rgb):
@@ -134,3 +143,39 @@ def test_mitsuba_eta_squared_convention_in_each_transport_mode(llvm_rgb):
     assert np.median(ratio) == pytest.approx(1.5 ** 2, rel=1e-4)
     adjoint = f("importance", wi, wo)[ok] / f("radiance", wo, wi)[ok]
     assert np.percentile(np.abs(adjoint - 1), 90) < 1e-4
+
+
+@pytest.mark.slow
+def test_a_no_sample_with_nan_weight_never_reaches_an_integrators_result(llvm_rgb):
+    """Why ``finite`` counts a sample with a NaN (or 0) pdf as "no sample", whatever its
+    weight: the one-sided blend returns weight NaN and pdf NaN for the conductor's
+    samples when wi is far below the surface, and Mitsuba's integrators, which call
+    it there when a ray meets the blend from behind, give no NaN."""
+    import numpy as np
+
+    from brdfkit.validate import query
+    blend = {"type": "blendbsdf", "weight": 0.5, "a": {"type": "diffuse"},
+             "b": {"type": "roughconductor", "alpha": 0.3}}
+    bsdf = mi.load_dict(blend)
+    rng = np.random.default_rng(0)
+    n = 4096
+    s = query.sample(bsdf, query.spherical(np.full(n, np.radians(170.0)),
+                                           rng.uniform(0, 2 * np.pi, n)),
+                     rng.random(n), rng.random((n, 2)))
+    nan = ~np.isfinite(s["weight"]).all(axis=0)
+    assert nan.mean() > 0.3                          # the conductor's half, about
+    assert np.isnan(s["pdf"][nan]).all()             # always with a NaN pdf
+    for integrator in ("path", "direct", "prb"):
+        scene = mi.load_dict({
+            "type": "scene", "integrator": {"type": integrator},
+            "sensor": {"type": "perspective", "fov": 40,
+                       "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, -3],
+                                                                  target=[0, 0, 0],
+                                                                  up=[0, 1, 0]),
+                       "film": {"type": "hdrfilm", "width": 24, "height": 24},
+                       "sampler": {"type": "independent", "sample_count": 32}},
+            "rect": {"type": "rectangle", "bsdf": blend},
+            "light": {"type": "point", "position": [0, 0, -2], "intensity": 5.0},
+            "env": {"type": "constant", "radiance": 1.0}})
+        image = np.array(mi.render(scene))
+        assert np.isfinite(image).all(), integrator

@@ -4,11 +4,18 @@ The inputs are the ones that break BSDFs in practice: the exact normal, within
 1e-4 rad of grazing, wi or wo below the horizon, wo = -wi, wo = wi, the mirror
 direction, and sample() random numbers at 0 and at 1 - 2^-24 (the largest
 float32 below 1), each combined with a spread of azimuths.  Any non-finite or
-negative value in f cos(theta_o), pdf or sample weight fails, and so does a
-non-finite or negative sample pdf or a non-finite sampled direction *of a sample
-with non-zero weight*.  A zero-weight sample is Mitsuba's "no sample"; its
-other fields are unspecified (Mitsuba's own samplers leave NaN there) and no
-integrator reads them.  The record has the count and the first offending input.
+negative value in f cos(theta_o) or pdf fails; so does a non-finite or negative
+weight or pdf, or a non-finite direction, *of a sample*.
+
+Only values that can reach an integrator's result count.  A sample with zero weight,
+or with a pdf that is 0 or NaN, is "no sample": its other fields are unspecified
+(Mitsuba's own samplers leave NaN there) and no integrator uses them.  Measured:
+Mitsuba's ``blendbsdf(diffuse, roughconductor)`` returns weight NaN *and* pdf NaN
+for samples that pick the conductor when wi is more than about 57 degrees below the
+surface, yet ``path``, ``direct``, ``volpath``, ``prb`` and ``ptracer`` render a
+one-sided blend seen from behind (wi.z about -0.99) with no NaN pixel, and
+``path``'s ``sample()`` over 4096 such rays returns no NaN.  The record has the
+count and the first offending input.
 """
 
 import numpy as np
@@ -80,9 +87,11 @@ def finite(bsdf, modes=("radiance", "importance")):
         i_idx, u_idx = i_idx.ravel(), u_idx.ravel()
         s = query.sample(bsdf, wi_s[i_idx], u1[u_idx],
                          np.stack([u2x[u_idx], u2y[u_idx]], -1), mode)
-        live = np.abs(s["weight"]).max(axis=0) > 0
-        bad = _bad(s["weight"]).any(axis=0) | \
-            (live & (_bad(s["pdf"]) | ~np.isfinite(s["wo"]).all(axis=1)))
+        pdf = s["pdf"]
+        none = ~(np.abs(s["weight"]).max(axis=0) > 0) & np.isfinite(s["weight"]).all(axis=0) \
+            | (pdf == 0) | np.isnan(pdf)                   # "no sample"
+        bad = ~none & (_bad(s["weight"]).any(axis=0) | _bad(pdf)
+                       | ~np.isfinite(s["wo"]).all(axis=1))
         total += len(bad)
         bad_count += int(bad.sum())
         if bad.any() and first is None:
