@@ -215,3 +215,31 @@ def test_the_assertions_take_the_material_language_and_refuse_a_bad_tolerance():
         assert_valid_bsdf("lambert", tolerance=-1)
     with pytest.raises(TypeError, match="mitsuba BSDF"):
         assert_energy_conserving(3.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model", ["phong", "blinnphong"])
+def test_a_lobe_narrower_than_float32_resolves_is_skipped_never_failed(llvm_rgb, model):
+    """Phong at 1e10 has half-width sqrt(2 ln 2 / n) = 1.2e-5 rad, below 300 float32
+    steps (1.8e-5): energy and sampling are 'skipped', saying why; at 1e9 (3.7e-5)
+    they are measured, and the energy is the analytic ks + kd at normal incidence."""
+    from brdfkit.validate.peaks import FLOAT32_RESOLVED
+    assert np.sqrt(2 * np.log(2) / 1e10) < FLOAT32_RESOLVED < np.sqrt(2 * np.log(2) / 1e9)
+    for n in (1e10, 3e38):
+        res = validate(mi.load_dict({"type": model, "exponent": n}),
+                       checks=["energy", "sampling"])
+        for name, r in res.items():
+            assert r.verdict == "skipped", (n, name, r.summary)
+            assert "narrower than float32" in r.summary
+    res = validate(mi.load_dict({"type": "phong", "exponent": 1e9}), checks=["energy"])
+    assert res["energy"].verdict == "pass"
+
+
+@pytest.mark.slow
+def test_the_stability_sweep_marks_float32_lobes_as_their_own_state(llvm_rgb):
+    from brdfkit.studies import stability
+    data = stability.run(stability.Config(models=("phong normalized / lobe",),
+                                          exponents=(100.0, 3e38), angles=(0.0, 60.0)))
+    states = {(p["value"], p["theta_deg"]): p["state"] for p in data["points"]}
+    assert {s for (v, _), s in states.items() if v == 3e38} == {"float32"}
+    assert "float32" not in {s for (v, _), s in states.items() if v == 100.0}

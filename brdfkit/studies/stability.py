@@ -6,6 +6,9 @@ marks, in this order of precedence:
 
 ``non-finite``  NaN or Inf from ``eval``, ``pdf`` or the weight of a valid sample
                 (4096 random directions and samples);
+``float32``     a lobe narrower than float32 directions resolve (half-width below
+                :data:`brdfkit.validate.peaks.FLOAT32_RESOLVED`): its energy and
+                sampling are not measurable, and are not judged;
 ``energy``      albedo above 1 beyond its error, by more than the energy
                 tolerance (1 %) (:mod:`brdfkit.validate.energy`, importance
                 transport: light along wi);
@@ -42,7 +45,7 @@ import numpy as np
 
 from .. import models
 from ..errors import ParameterError
-from ..validate import energy, query, sampling
+from ..validate import energy, peaks, query, sampling
 from ..validate.record import DEFAULT_TOLERANCES, sidak
 from .base import StudyConfig, check_int
 
@@ -60,7 +63,7 @@ MOMENT = {"tol_abs": 1e-4, "tol_rel": 1e-2, "max_boxes": 100_000, "max_rounds": 
 #: an albedo estimate from this many samples, from the exact second moment.
 VARIANCE_BUDGET = 4096
 CHI2_BOXES = 120_000
-STATES = ("ok", "variance", "sampling", "bias", "energy", "non-finite")
+STATES = ("ok", "variance", "sampling", "bias", "energy", "non-finite", "float32")
 
 #: ``{label: (axis, plugin dict)}``: every registered model's stability sweeps
 #: (:mod:`brdfkit.models`) whose axis this study sweeps.
@@ -92,7 +95,7 @@ def non_finite_table(bsdfs, angles, seed, n=4096):
     return np.asarray(counts).reshape(len(bsdfs), len(angles)) > 0
 
 
-def _classify(alb, rows, bad, alpha, tol):
+def _classify(alb, rows, bad, alpha, tol, narrow=None):
     """States and figures per (parameter index, angle index)."""
     quad, qerr = alb["quadrature"].max(axis=2), alb["quadrature_error"].max(axis=2)
     c = alb["monte_carlo"].argmax(axis=2)
@@ -120,6 +123,8 @@ def _classify(alb, rows, bad, alpha, tol):
             findings = sampling.judge(row, alpha, tol["sampling"])
             if bad[i, j]:
                 state = "non-finite"
+            elif narrow is not None and narrow[i, j]:
+                state = "float32"
             elif gains[i, j] and max(quad[i, j], mc[i, j]) - 1 > tol["energy"]:
                 state = "energy"
             elif (disagree[i, j] and rel[i, j] > tol["energy"]) or \
@@ -285,7 +290,9 @@ def run_part(config, part):
         m2, _, unreached, _ = energy.second_moment(bsdfs, angles, lobes=both, **MOMENT)
         alb["second_moment"] = m2.reshape(len(bsdfs), len(angles))
         alb["unreached"] = unreached.reshape(len(bsdfs), len(angles))
-        states = _classify(alb, rows, bad, alpha, tol)
+        narrow = np.array([peaks.narrowest_unresolved(lobes) is not None
+                           for lobes in both]).reshape(len(bsdfs), len(angles))
+        states = _classify(alb, rows, bad, alpha, tol, narrow)
         for (i, j), (state, figs) in states.items():
             if state == "sampling":     # the screen's verdict, confirmed or not
                 states[i, j] = (_confirm(bsdfs[i], angles[j], alpha, tol, s), figs)
@@ -320,7 +327,7 @@ def figures(data, out, prefix="stability"):
 
     from .. import plots
     colours = ListedColormap(["#3b8f3b", "#e8c547", "#e8873a", "#3a7bd5", "#c43c3c",
-                              "#5a2a82"])
+                              "#5a2a82", "#7a7a7a"])
     files = {}
     for variant in data["variants"]:
         for model in data["models"]:

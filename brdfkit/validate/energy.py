@@ -34,7 +34,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from . import query, sphere
+from . import peaks, query, sphere
 from .record import (DEFAULT_TOLERANCES, CheckResult, finding, one_sided_z, sidak,
                      two_sided_z, worst)
 
@@ -298,6 +298,11 @@ def energy(bsdf, angles=None, samples=1 << 16, seed=0, significance=0.01, mode=M
         quad, qerr = np.full_like(mc, np.nan), np.zeros_like(mc)
     else:
         quad, qerr, lobes, cub = quadrature([bsdf], angles, mode, counter)
+        narrow = peaks.narrowest_unresolved(lobes)
+        if narrow is not None:          # neither estimate measures such a lobe
+            return CheckResult("energy", "skipped", peaks.unresolved_summary(narrow),
+                               figures={"skipped": True, "unresolved_half_width": narrow,
+                                        "effects": [], "angles": angles})
     est = mc if delta else np.maximum(quad, mc)
     gains, disagree, rel_diff = significant(quad, qerr, mc, se, alpha)
     rows, findings = [], []

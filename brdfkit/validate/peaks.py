@@ -24,6 +24,12 @@ their flank; the adaptive quadrature then refines around every lobe found.
 
 import numpy as np
 
+#: The narrowest lobe (half-width, rad) that float32 directions resolve: 300 steps of
+#: 2^-24, about the spacing of float32 unit vectors away from the axes.  A narrower
+#: lobe is a handful of representable directions: a quadrature or a histogram of it
+#: measures the rounding, not the BSDF (Phong's exponent 10^10 has half-width 1.2e-5).
+FLOAT32_RESOLVED = 300 * 2.0 ** -24
+
 GRID = (32, 64)                  # (rows in cos theta, columns in phi) per hemisphere
 CANDIDATES = 4
 STEPS = 60
@@ -181,3 +187,18 @@ def find(func, regions, z_range=(0.0, 1.0), seeds=None):
                           "median_half_width": float(typical[i])})
         out.append(lobes)
     return out
+
+
+def narrowest_unresolved(lobes):
+    """The smallest half-width below :data:`FLOAT32_RESOLVED` among ``lobes`` (a list
+    of lobes, or a list per region, as :func:`find` returns), or None."""
+    flat = [lb for group in lobes for lb in (group if isinstance(group, list) else [group])]
+    widths = [lb["half_width"] for lb in flat if lb["half_width"] < FLOAT32_RESOLVED]
+    return min(widths) if widths else None
+
+
+def unresolved_summary(width):
+    """The one line a check gives for a lobe float32 cannot resolve."""
+    return (f"skipped: lobe narrower than float32 resolution (half-width {width:.2g} rad "
+            f"< {FLOAT32_RESOLVED:.2g} rad): its values are a handful of float32 "
+            f"directions, not measurable")

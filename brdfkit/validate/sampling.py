@@ -345,7 +345,12 @@ def sampling(bsdf, angles=None, samples=1_000_000, res=48, seed=0, significance=
         return _non_delta(bsdf, angles, samples, res, seed, significance, tol)
     angles = check_angles(default_angles(bsdf) if angles is None else angles)
     alpha = sidak(significance, tests_in(angles))
-    rows, non_finite, cub, _ = sampling_table([bsdf], angles, samples, res, seed)
+    rows, non_finite, cub, lobes = sampling_table([bsdf], angles, samples, res, seed)
+    narrow = peaks.narrowest_unresolved(lobes)
+    if narrow is not None and not non_finite:
+        return CheckResult("sampling", "skipped", peaks.unresolved_summary(narrow),
+                           figures={"p_values": [], "skipped": True, "effects": [],
+                                    "unresolved_half_width": narrow, "angles": angles})
     findings = []
     for row in rows:
         here = judge(row, alpha, tol)
