@@ -243,7 +243,14 @@ def test_undefined_numbers_are_written_as_null_with_the_reason_beside(tmp_path):
     ('materials = ["lambert", {name = "x", bsdf = {type = "phong", exponnt = 5}}]\n'
      'scenes = ["furnace"]\nstudies = []\n', "materials"),
     ('materials = ["lambert"]\nscenes = ["furnace"]\n'
-     '[studies.fit]\nreferences = ["nosuch"]\n', "studies.fit")])
+     '[studies.fit]\nreferences = ["nosuch"]\n', "studies.fit"),
+    # a delta-only reference: no lobe to fit (select and fit)
+    ('materials = ["lambert"]\nscenes = ["furnace"]\n[studies.select]\n'
+     'references = [{name = "mirror", bsdf = {type = "conductor"}}]\n',
+     "studies.select.references.*no lobe"),
+    ('materials = ["lambert"]\nscenes = ["furnace"]\n[studies.fit]\n'
+     'references = [{name = "glass", bsdf = {type = "dielectric"}}]\n',
+     "studies.fit.references.*no lobe")])
 def test_every_material_a_spec_names_is_loaded_when_the_spec_is_read(tmp_path, text, key):
     """A misspelt parameter or an unknown study material is a spec error (exit 2)
     before any job, as `check` says for the same input; not a failed job (exit 3)."""

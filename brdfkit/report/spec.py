@@ -223,28 +223,33 @@ def _probe(spec, study_materials=()):
     names (its materials, references and the studies' materials) in this process
     (variant set), so that a broken plugin file, an unknown name or a misspelt
     parameter is a spec error naming where it is written, not a failure of every job.
-    ``study_materials``: ``(key, Material)`` pairs, as :func:`_studies` returns them.
+    ``study_materials``: ``(key, Material, needs a lobe)``, as :func:`_studies` returns
+    them.
     Skipped where the variant cannot start here (a remote Dask cluster may have what
     this machine lacks): the jobs then report it."""
     from ..materials import check_bsdf_type
     from ..plugins import ensure_imported
+    from ..studies.base import require_lobe
     from .jobs import ensure_variant
-    named = [("materials", m) for m in spec["materials"]]
-    named += [("render.reference", spec["render"]["reference"])]
-    named += [("references", m) for m in spec.get("references", {}).values()]
-    named = [(key, m) for key, m in named + list(study_materials) if m is not None]
+    named = [("materials", m, False) for m in spec["materials"]]
+    named += [("render.reference", spec["render"]["reference"], False)]
+    named += [("references", m, False) for m in spec.get("references", {}).values()]
+    named = [(key, m, lobed) for key, m, lobed in named + list(study_materials)
+             if m is not None]
     try:
         ensure_variant(spec["variant"])
     except EnvironmentProblem:
         return
     ensure_imported(spec["plugins"], param="plugins")
-    for key, m in named:
+    for key, m, lobed in named:
         try:
             if m.plugin_name:
                 check_bsdf_type(m.spec["type"], m.name, plugin_name=True)
             m.load()
         except ParameterError as exc:
             raise ParameterError(key, m.name, exc.allowed) from None
+        if lobed:
+            require_lobe(key, m)
 
 
 def _studies(spec, base_dir=None):
@@ -252,7 +257,8 @@ def _studies(spec, base_dir=None):
     building its ``Config`` against the spec's materials (a bad value is a spec error
     naming ``studies.NAME.key``, before any work).  Material settings are stored as
     self-contained ``{name, bsdf}`` tables, so that jobs resolve them anywhere.  Returns
-    the studies' materials as ``(key, Material)`` pairs, for :func:`_probe` to load."""
+    the studies' materials as ``(key, Material, needs a lobe)``, for :func:`_probe` to
+    load (a delta-only reference of fit or select is a spec error: no lobe to fit)."""
     from ..studies import NAMES, module
     given = spec["studies"]
     if isinstance(given, list):
@@ -272,7 +278,9 @@ def _studies(spec, base_dir=None):
         cfg = module(name).Config.from_settings(settings, spec["materials"], spec["seeds"][0],
                                                 prefix=f"studies.{name}", base_dir=base_dir)
         out[name] = cfg.portable_settings(settings)
-        materials += [(f"studies.{name}", m) for m in cfg.all_materials()]
+        lobed = {id(m): f for f, m in cfg.lobed_materials()}
+        materials += [(f"studies.{name}" + (f".{lobed[id(m)]}" if id(m) in lobed else ""), m,
+                       id(m) in lobed) for m in cfg.all_materials()]
     spec["studies"] = out
     return materials
 

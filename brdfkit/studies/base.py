@@ -142,6 +142,14 @@ class StudyConfig:
         values = {"seed": seed, **cls.report_defaults(materials, given), **given}
         return cls(**values).check(prefix)
 
+    #: Fields whose materials must have a lobe (fit and tabulate them): checked when
+    #: a report's spec is read (:func:`require_lobe`).
+    LOBED = ()
+
+    def lobed_materials(self):
+        """``(field, Material)`` of every material that must have a lobe."""
+        return [(f, m) for f in self.LOBED for m in getattr(self, f)]
+
     def all_materials(self):
         """Every Material the config holds, in field order (to load them first)."""
         out = []

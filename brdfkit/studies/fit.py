@@ -51,6 +51,7 @@ class Config(StudyConfig):
     image fit's differentiable renders, ``reference_spp`` its converged renders (the
     reference's, which it fits, and every image error's)."""
     NAME = "fit"
+    LOBED = ("references",)
     references: Tuple[Material, ...] = ()
     max_theta: float = 60.0
     fit_kd: bool = False

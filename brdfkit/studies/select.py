@@ -318,6 +318,7 @@ class Config(StudyConfig):
     """The selection's settings: ``references`` x ``scenes`` (``references`` is
     required; a report runs its own scenes where the table sets none)."""
     NAME = "select"
+    LOBED = ("references",)
     references: Tuple[Material, ...] = ()
     scenes: Tuple[str, ...] = ("point",)
     tolerance: float = 2.0
