@@ -817,3 +817,19 @@ def test_the_cached_reference_render_sees_its_texture(tmp_path, monkeypatch, llv
     k1 = reference_key("point", m, 16, 16)
     _texture(tmp_path / "tex.exr", 0.9)
     assert reference_key("point", m, 16, 16) != k1
+
+
+@pytest.mark.slow
+def test_with_dask_an_aborting_plugin_fails_its_own_jobs_alone(tmp_path):
+    pytest.importorskip("distributed")
+    plug = write(tmp_path, "bad.py", broken_bsdfs.CRASHING_PLUGINS)
+    spec = write(tmp_path, "s.toml", 'materials = ["lambert", "aborting_bsdf", "phong-brdf"]\n'
+                 'scenes = []\nchecks = ["finite"]\nstudies = []\n'
+                 f'plugins = ["{os.path.basename(plug)}"]\n[render]\nreference = ""\n')
+    doc = run_report(load_spec(spec), out=str(tmp_path / "out"), executor="dask", workers=2,
+                     progress=False)
+    failures = {f["label"]: f["error"] for f in doc["failures"]}
+    assert failures and all("aborting_bsdf" in label for label in failures), list(failures)
+    assert all("worker process running this job died, twice" in e for e in failures.values())
+    ok = {m["name"]: m.get("result") for m in doc["materials"]}
+    assert ok["lambert"] == "pass" and ok["phong-brdf"] == "pass", ok

@@ -65,6 +65,13 @@ def check_scheduler_address(address):
     return address
 
 
+class _DaskJob:
+    """A submitted job: its current Dask future, and what to run again."""
+
+    def __init__(self, fut, fn, args):
+        self.fut, self.fn, self.args, self.tries = fut, fn, args, 0
+
+
 class DaskExecutor:
     """dask.distributed: ``scheduler`` (tcp://...) for an existing cluster, or a
     LocalCluster of ``workers`` processes (``processes=False`` keeps it in-process)."""
@@ -91,59 +98,91 @@ class DaskExecutor:
                                      f"the address of a running Dask scheduler "
                                      f"({type(exc).__name__}: {exc})") from None
         else:
-            self.cluster = LocalCluster(n_workers=workers or min(2, os.cpu_count() or 1),
-                                        threads_per_worker=1, processes=processes,
-                                        dashboard_address=None)
+            import dask
+            # A job whose worker dies fails at once (allowed failures 0) instead of
+            # killing three more workers; brdfkit runs it once more itself
+            # (:meth:`_retry_crashed`), so that a job that was only on the same worker
+            # as a crash completes and a crashing job fails alone, as on the local
+            # pool.  Saturation 1: no job waits assigned to a busy worker.
+            with dask.config.set({"distributed.scheduler.worker-saturation": 1.0,
+                                  "distributed.scheduler.allowed-failures": 0}):
+                self.cluster = LocalCluster(n_workers=workers or min(2, os.cpu_count() or 1),
+                                            threads_per_worker=1, processes=processes,
+                                            dashboard_address=None)
             self.client = Client(self.cluster)
         self.workers = len(self.client.scheduler_info().get("workers", {})) or workers
 
     def submit(self, fn, *args):
-        fut = self.client.submit(fn, *args, pure=False)
-        self.futures.add(fut)
-        return fut
+        job = _DaskJob(self.client.submit(fn, *args, pure=False), fn, args)
+        self.futures.add(job.fut)
+        return job
 
-    def wait_first(self, futures):
+    def _retry_crashed(self, job):
+        """A job whose worker died is run once more (a job that was only beside the
+        crash then completes); one whose worker dies again crashed itself."""
+        if job.tries or job.fut.status != "error" or \
+                type(job.fut.exception()).__name__ != "KilledWorker":
+            return False
+        self.futures.discard(job.fut)
+        job.tries += 1
+        job.fut = self.client.submit(job.fn, *job.args, pure=False)
+        self.futures.add(job.fut)
+        return True
+
+    def wait_first(self, jobs):
         """The first finished jobs.  With a job timeout, a job running (on the
         scheduler's word) past it is cancelled and its worker process ended (its
         nanny starts a new one): the job fails alone, :class:`JobTimedOut`."""
         from distributed import TimeoutError as DaskTimeout
         from distributed import wait
+        jobs = set(jobs)
         while True:
-            expired = [f for f in futures if f in self.timed_out]
+            expired = {j for j in jobs if j in self.timed_out}
             if expired:
-                self.futures -= set(expired)
-                return set(expired), set(futures) - set(expired)
+                for j in expired:
+                    self.futures.discard(j.fut)
+                return expired, jobs - expired
+            by_fut = {j.fut: j for j in jobs}
             try:
-                res = wait(list(futures), return_when="FIRST_COMPLETED",
+                res = wait(list(by_fut), return_when="FIRST_COMPLETED",
                            timeout=1.0 if self.job_timeout else None)
             except (DaskTimeout, TimeoutError):
-                self._expire(futures)
+                self._expire(jobs)
                 continue
-            if res.done:
-                self.futures -= set(res.done)
-                return set(res.done), set(res.not_done)
+            done = {by_fut[f] for f in res.done}
+            done = {j for j in done if not self._retry_crashed(j)}
+            if done:
+                for j in done:
+                    self.futures.discard(j.fut)
+                return done, jobs - done
 
-    def _expire(self, futures):
+    def _expire(self, jobs):
         now = time.monotonic()
-        by_key = {f.key: f for f in futures}
+        by_key = {j.fut.key: j for j in jobs}
         for worker, keys in self.client.processing().items():
             for key in keys:
                 start = self.started.setdefault(key, now)
-                fut = by_key.get(key)
-                if fut is not None and now - start >= self.job_timeout:
-                    self.timed_out[fut] = JobTimedOut(
+                job = by_key.get(key)
+                if job is not None and now - start >= self.job_timeout:
+                    self.timed_out[job] = JobTimedOut(
                         f"ran past the job timeout of {self.job_timeout:g} s "
                         f"(--job-timeout); its Dask worker was restarted")
-                    fut.cancel()
+                    job.fut.cancel()
                     try:
                         self.client.restart_workers([worker])
                     except Exception:
                         pass
 
-    def result(self, fut):
-        if fut in self.timed_out:
-            raise self.timed_out.pop(fut)
-        return fut.result()
+    def result(self, job):
+        if job in self.timed_out:
+            raise self.timed_out.pop(job)
+        try:
+            return job.fut.result()
+        except Exception as exc:
+            if type(exc).__name__ == "KilledWorker":
+                raise JobCrashed("the Dask worker process running this job died, twice (a "
+                                 "crash: its worker's log says the signal)") from None
+            raise
 
     def close(self, cancel=False):
         """Shut down the client (and the LocalCluster); ``cancel`` first cancels every
