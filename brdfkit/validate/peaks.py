@@ -29,6 +29,10 @@ import numpy as np
 #: lobe is a handful of representable directions: a quadrature or a histogram of it
 #: measures the rounding, not the BSDF (Phong's exponent 10^10 has half-width 1.2e-5).
 FLOAT32_RESOLVED = 300 * 2.0 ** -24
+#: The smallest peak (f cos, per steradian) of such a lobe that counts: one that
+#: narrow needs it to carry 0.1 % of an albedo.  A narrower "lobe" with a lower peak is
+#: an edge (a step, values a BSDF returns as NaN and the search reads as 0), not a lobe.
+MIN_UNRESOLVED_PEAK = 1e-3 / (np.pi * FLOAT32_RESOLVED ** 2)
 
 GRID = (32, 64)                  # (rows in cos theta, columns in phi) per hemisphere
 CANDIDATES = 4
@@ -190,10 +194,12 @@ def find(func, regions, z_range=(0.0, 1.0), seeds=None):
 
 
 def narrowest_unresolved(lobes):
-    """The smallest half-width below :data:`FLOAT32_RESOLVED` among ``lobes`` (a list
-    of lobes, or a list per region, as :func:`find` returns), or None."""
+    """The smallest half-width below :data:`FLOAT32_RESOLVED` among the lobes (peak at
+    least :data:`MIN_UNRESOLVED_PEAK`) of ``lobes`` (a list of lobes, or a list per
+    region, as :func:`find` returns), or None."""
     flat = [lb for group in lobes for lb in (group if isinstance(group, list) else [group])]
-    widths = [lb["half_width"] for lb in flat if lb["half_width"] < FLOAT32_RESOLVED]
+    widths = [lb["half_width"] for lb in flat if lb["half_width"] < FLOAT32_RESOLVED
+              and lb["value"] >= MIN_UNRESOLVED_PEAK]
     return min(widths) if widths else None
 
 
