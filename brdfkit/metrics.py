@@ -228,6 +228,41 @@ def flip(test, ref, mask=None):
     return mean(np.asarray(err, np.float64).reshape(ref.shape[:2]), w)
 
 
+def denoised(test, ref, var_test, var_ref, noise_test, noise_ref, mask=None):
+    """The errors of ``test`` against ``ref`` with the noise of both taken out (the
+    images independent; ``var_*`` each one's per-pixel variance, ``noise_*`` one
+    noise-only image of it, :attr:`brdfkit.render.RenderResult.variance`):
+
+    * relMSE: E[(t - r)^2] = bias^2 + v_t + v_r, so the estimate is the mean of
+      ((t - r)^2 - v_t - v_r) / (r^2 + eps) (``relmse``, clipped at 0; ``_estimate``
+      unclipped; ``_raw`` and ``_noise`` the two terms; ``_stderr`` over pixels);
+    * mean ΔE2000 is not additive: sqrt(max(0, ΔE^2 - ΔE_noise^2)) of the image means,
+      ΔE_noise the mean ΔE2000 of r against r plus a noise-only image of both
+      variances (``delta_e2000_noise``, the *noise floor*: what two renders of the same
+      BSDF at these sample counts differ by); good when bias or noise dominates,
+      as :mod:`brdfkit.studies.convergence` does for its bias floors.
+
+    All over the pixels of ``mask`` (all by default), each weighted by its share."""
+    test, ref = _check(test, ref)
+    w = weights(mask, ref.shape)
+    norm = ref ** 2 + RELMSE_EPS
+    raw = ((test - ref) ** 2 / norm).mean(axis=-1)
+    noise = ((np.asarray(var_test, np.float64) + np.asarray(var_ref, np.float64))
+             / norm).mean(axis=-1)
+    d = raw - noise
+    ww = np.ones(d.shape) if w is None else w
+    est = float(np.sum(d * ww) / np.sum(ww))
+    n_eff = float(np.sum(ww) ** 2 / np.sum(ww * ww))
+    spread = float(np.sqrt(np.sum(ww * (d - est) ** 2) / np.sum(ww)))
+    de_raw = delta_e2000_mean(test, ref, mask)
+    de_noise = delta_e2000_mean(ref + np.asarray(noise_test, np.float64)
+                                + np.asarray(noise_ref, np.float64), ref, mask)
+    return {"relmse": max(est, 0.0), "relmse_estimate": est, "relmse_raw": mean(raw, w),
+            "relmse_noise": mean(noise, w), "relmse_stderr": spread / np.sqrt(n_eff),
+            "delta_e2000_mean": float(np.sqrt(max(de_raw ** 2 - de_noise ** 2, 0.0))),
+            "delta_e2000_mean_raw": de_raw, "delta_e2000_noise": de_noise}
+
+
 METRICS = {"relmse": relmse, "rmse": rmse, "delta_e2000_mean": delta_e2000_mean,
            "delta_e2000_p95": delta_e2000_p95, "flip": flip}
 

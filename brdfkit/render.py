@@ -52,6 +52,11 @@ class RenderResult:
     #: The fraction (H, W) of each pixel where the material is seen
     #: (:func:`material_mask`), or None where it is not known.
     mask: Optional[np.ndarray] = None
+    #: With ``noise=True``: the per-pixel variance of ``image`` (the mean of its
+    #: passes: their sample variance / passes), and one noise-only image of that
+    #: variance ((pass 0 - pass 1) / sqrt(2 passes)), both (H, W, 3).
+    variance: Optional[np.ndarray] = None
+    noise: Optional[np.ndarray] = None
 
     def record(self):
         return {"scene": self.scene, "material": self.material, "spp": self.spp,
@@ -141,8 +146,13 @@ def _compile_ms(history):
     return total
 
 
+#: Passes of a render whose noise is measured (``noise=True``): its variance is their
+#: sample variance, with NOISE_PASSES - 1 degrees of freedom per pixel.
+NOISE_PASSES = 4
+
+
 def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=None,
-           **scene_params):
+           noise=False, **scene_params):
     """Render ``material`` in ``scene``; returns a :class:`RenderResult`.
 
     Parameters
@@ -161,6 +171,10 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=N
         A ``mi.load_dict`` integrator replacing the scene's (e.g. ``{"type": "direct",
         "emitter_samples": 1, "bsdf_samples": 0}``); by default the scene's own, or
         :data:`DEFAULT_INTEGRATOR` where it has none.
+    noise : bool
+        Also measure the image's noise: render in at least :data:`NOISE_PASSES` passes
+        (of equal spp; where spp allows) and return their per-pixel variance of the
+        mean and a noise-only image (``variance``, ``noise``).
     scene_params
         Overrides of the scene's ``<default>`` parameters (e.g. light_position).
     """
@@ -172,13 +186,16 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=N
         raise ParameterError("--scene", str(scene), "a scene with a <sensor>")
     width, height = (int(n) for n in loaded.sensors()[0].film().crop_size())
     per_pass = pass_size(spp, width, height)
+    if noise and spp // per_pass < NOISE_PASSES and spp >= NOISE_PASSES:
+        per_pass = max(d for d in range(1, spp // NOISE_PASSES + 1) if spp % d == 0
+                       and spp // d >= NOISE_PASSES)
     passes = spp // per_pass
     if integrator is None and loaded.integrator() is None:
         integrator = DEFAULT_INTEGRATOR
     integ = mi.load_dict(integrator) if integrator is not None else None
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     dr.kernel_history()
-    accum, wall, compile_ms, bar = None, 0.0, 0.0, None
+    accum, squares, first, wall, compile_ms, bar = None, None, [], 0.0, 0.0, None
     try:
         for k in range(passes):
             t0 = time.perf_counter()
@@ -188,6 +205,10 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=N
             wall += time.perf_counter() - t0
             compile_ms += _compile_ms(dr.kernel_history())
             accum = img if accum is None else accum + img
+            if noise:
+                squares = img * img if squares is None else squares + img * img
+                if k < 2:
+                    first.append(img)
             if k == 0 and progress and passes > 1:
                 per = max(wall - compile_ms / 1000, 1e-6)
                 if per * (passes - 1) > 1.0:
@@ -204,10 +225,17 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=N
     image = (accum / passes).astype(np.float32)
     compile_s = compile_ms / 1000.0
     mask = material_mask(loaded)
+    variance = noise_image = None
+    if noise and passes >= 2:
+        mean = accum / passes
+        variance = (np.maximum(squares / passes - mean * mean, 0.0) * passes / (passes - 1)
+                    / passes).astype(np.float32)
+        noise_image = ((first[0] - first[1]) / np.sqrt(2 * passes)).astype(np.float32)
     return RenderResult(image, str(scene), material.name, spp, width, int(seed), mi.variant(),
                         max(wall - compile_s, 0.0), compile_s,
                         {"height": height, "passes": passes, "spp_per_pass": per_pass,
-                         "material_pixels": round(float(mask.sum()), 2)}, mask)
+                         "material_pixels": round(float(mask.sum()), 2)}, mask,
+                        variance, noise_image)
 
 
 #: sRGB 8-bit colour of a pixel with a NaN or infinite channel (so that it shows).
@@ -268,10 +296,11 @@ def default_cache_dir():
 REFERENCE_SEED_OFFSET = 1_000_003
 
 
-def render_reference(scene, material, spp, res, seed=0, progress=True, **scene_params):
+def render_reference(scene, material, spp, res, seed=0, progress=True, noise=False,
+                     **scene_params):
     """A converged render of ``material`` (seeded apart from the test renders)."""
     return render(scene, material, spp=spp, res=res, seed=seed + REFERENCE_SEED_OFFSET,
-                  progress=progress, **scene_params)
+                  progress=progress, noise=noise, **scene_params)
 
 
 def _cached_reference(path, warn_):

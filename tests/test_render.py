@@ -178,3 +178,42 @@ def test_material_mask_covers_the_spheres_projected_disk(llvm_rgb):
     ground = material_mask(scenes.load("interreflection", materials.resolve("lambert"),
                                        spp=1, res=64))
     assert ground.mean() > mask.mean() + 0.1
+
+
+# --- errors with the noise of both images removed -------------------------------------
+
+@pytest.mark.slow
+def test_the_same_bsdf_at_two_sample_counts_has_no_error_once_noise_is_removed(llvm_rgb):
+    """Lambert against itself (64 spp against 1024 spp, independent seeds) in the
+    studio: the raw errors are noise; the noise-corrected relMSE is 0 within 3
+    standard errors, and the noise-corrected mean ΔE a small part of the raw one."""
+    from brdfkit.render import render_reference
+    m = materials.resolve("lambert")
+    test = render("studio", m, spp=64, res=64, seed=3, progress=False, noise=True)
+    ref = render_reference("studio", m, spp=1024, res=64, seed=3, progress=False, noise=True)
+    d = metrics.denoised(test.image, ref.image, test.variance, ref.variance, test.noise,
+                         ref.noise, mask=test.mask)
+    assert d["relmse_raw"] > 10 * d["relmse_stderr"]            # the raw error is noise
+    assert abs(d["relmse_estimate"]) <= 3 * d["relmse_stderr"], d
+    assert d["delta_e2000_mean"] < 0.35 * d["delta_e2000_mean_raw"], d
+
+
+@pytest.mark.slow
+def test_a_known_albedo_difference_gives_its_own_delta_e(llvm_rgb):
+    """In the furnace (uniform radiance 1, a convex sphere) a Lambertian of albedo a
+    shows radiance a on every pixel it covers: 0.5 against 0.6 is the CIEDE2000 of
+    those two greys (exposure: the reference's 99th percentile at Y = 1), computed
+    here with colour-science, whatever the renders' noise."""
+    colour = pytest.importorskip("colour")
+    a = render("furnace", materials.resolve('{"type": "diffuse", "reflectance": 0.5}'),
+               spp=64, res=48, seed=1, progress=False, noise=True)
+    b = render("furnace", materials.resolve('{"type": "diffuse", "reflectance": 0.6}'),
+               spp=256, res=48, seed=2, progress=False, noise=True)
+    inside = (a.mask == 1.0).astype(float)          # edge pixels mix in the background
+    d = metrics.denoised(a.image, b.image, a.variance, b.variance, a.noise, b.noise,
+                         mask=inside)
+
+    def lab(v):
+        return colour.XYZ_to_Lab(colour.sRGB_to_XYZ(np.full(3, v), apply_cctf_decoding=False))
+    expected = float(colour.delta_E(lab(0.5 / 0.6), lab(1.0), method="CIE 2000"))
+    assert d["delta_e2000_mean"] == pytest.approx(expected, abs=0.05), (d, expected)

@@ -329,10 +329,14 @@ def _renders_table(doc, m):
         if r.get("difference"):
             diffs.append(f'<td><img src="{esc(r["difference"])}" alt="difference"></td>')
             met = r.get("metrics") or {}
+            dn = met.get("denoised") if isinstance(met.get("denoised"), dict) else {}
+            clean = (f'<br><b>noise-free</b>: ΔE {num(dn.get("delta_e2000_mean"), ".2f")}, '
+                     f'relMSE {num(dn.get("relmse"))}<br>noise floor ΔE '
+                     f'{num(dn.get("delta_e2000_noise"), ".2f")}' if dn else "")
             mets.append(f'<td class="num">relMSE {num(met.get("relmse"))}<br>RMSE '
                         f'{num(met.get("rmse"))}<br>ΔE mean {num(met.get("delta_e2000_mean"), ".2f")}'
                         f'<br>ΔE p95 {num(met.get("delta_e2000_p95"), ".2f")}<br>FLIP '
-                        f'{num(met.get("flip"), ".3f")}</td>')
+                        f'{num(met.get("flip"), ".3f")}{clean}</td>')
         else:
             diffs.append("<td></td>")
             mets.append("<td></td>")
@@ -463,14 +467,28 @@ def _pairs(doc):
                 cells.append(f'<td class="error">{esc(r.get("status"))}</td>')
             else:
                 met = r.get("metrics") or {}
-                cells.append(f'<td class="num">{num(met.get("delta_e2000_mean"), ".2f")}</td>')
+                dn = met.get("denoised")
+                if isinstance(dn, dict):    # noise-free; marked where below the noise floor
+                    de, floor = dn.get("delta_e2000_mean"), dn.get("delta_e2000_noise")
+                    low = all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                              for x in (de, floor)) and de < floor
+                    cells.append(f'<td class="num{" withinnoise" if low else ""}" title="raw '
+                                 f'{num(met.get("delta_e2000_mean"), ".2f")}, noise floor '
+                                 f'{num(floor, ".2f")}">{num(de, ".2f")}{"*" if low else ""}'
+                                 '</td>')
+                else:
+                    cells.append(f'<td class="num">{num(met.get("delta_e2000_mean"), ".2f")}'
+                                 '</td>')
         rows.append(f"<tr><th>{_link(doc, m.get('name'))}</th>"
                     f"<td>{_link(doc, _reference_name(doc, m))}</td>{''.join(cells)}</tr>")
     head = "".join(f"<th>{esc(s)}</th>" for s in scenes)
     return ('<h2 id="pairs">Pairs: each material against its reference</h2>'
             '<p class="note">Mean CIEDE2000 colour difference (ΔE2000) of each material\'s '
             'render to its reference\'s converged render over the pixels where the '
-            'material is seen (not the background both share), per scene (spec '
+            'material is seen (not the background both share), with the noise of both '
+            'renders removed, per scene; <code>*</code>: below the noise floor (what two '
+            'renders of one BSDF at these sample counts differ by), not a difference the '
+            'renders resolve (spec '
             '<code>[references]</code>, else <code>[render] reference</code>); 0 is '
             'identical, larger is further apart.</p>'
             f'<table><tr><th>material</th><th>reference</th>{head}</tr>{"".join(rows)}'

@@ -333,16 +333,28 @@ def _run_profile(job, tmp, out):
 
 
 def _write_images(result, tmp):
+    """The render's EXR, PNG and record; with its noise measured, its per-pixel
+    variance and noise-only image too (``variance.exr``, ``noise.exr``)."""
+    import mitsuba as mi
+
+    from ..io import atomic_path
     from ..render import write_outputs
     write_outputs(result, tmp)
-    return {"exr": "image.exr", "png": "image.png", "render": "render.json"}
+    files = {"exr": "image.exr", "png": "image.png", "render": "render.json"}
+    for key in ("variance", "noise"):
+        value = getattr(result, key, None)
+        if value is not None:
+            with atomic_path(os.path.join(tmp, f"{key}.exr")) as path:
+                mi.Bitmap(value).write(path)
+            files[key] = f"{key}.exr"
+    return files
 
 
 def _run_reference(job, tmp, out):
     from ..render import render_reference
     p = job["params"]
     res = render_reference(p["scene"]["path"], _material(p["material"]), p["spp"], p["res"],
-                           p["seed"], progress=False)
+                           p["seed"], progress=False, noise=True)
     return {"material": p["material"]["name"], "scene": p["scene"]["scene"],
             "spp": p["spp"]}, _write_images(res, tmp)
 
@@ -352,15 +364,20 @@ def _run_render(job, tmp, out):
     from ..render import read_exr, render
     p = job["params"]
     res = render(p["scene"]["path"], _material(p["material"]), spp=p["spp"], res=p["res"],
-                 seed=p["seed"], progress=False)
+                 seed=p["seed"], progress=False, noise=bool(job["deps"]))
     files = _write_images(res, tmp)
     data = {**res.record(), "material": p["material"]["name"], "scene": p["scene"]["scene"],
             "metrics": None}
     if job["deps"]:
-        ref = read_exr(os.path.join(out, "jobs", job["deps"][0], "image.exr"))
+        folder = os.path.join(out, "jobs", job["deps"][0])
+        ref = read_exr(os.path.join(folder, "image.exr"))
+        ref_noise = [read_exr(os.path.join(folder, f"{k}.exr"))
+                     if os.path.isfile(os.path.join(folder, f"{k}.exr")) else None
+                     for k in ("variance", "noise")]
         data["metrics"] = compare_to_reference(
             res.image, ref, f"{p['material']['name']} vs {_reference_name(out, job)}", tmp,
-            mask=res.mask, legend=False)          # the page gives one legend for all
+            mask=res.mask, legend=False,          # the page gives one legend for all
+            noise=(res.variance, ref_noise[0], res.noise, ref_noise[1]))
         files["difference"] = "difference.png"
     return data, files
 

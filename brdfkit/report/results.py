@@ -237,14 +237,19 @@ def write_csvs(doc, out):
         "quadrature_error"]))
     rows = []
     keys = ("relmse", "rmse", "delta_e2000_mean", "delta_e2000_p95", "flip")
+    clean = ("relmse", "delta_e2000_mean", "delta_e2000_noise")      # metrics["denoised"]
     for m in doc["materials"]:
         for scene, r in m["renders"].items():
             if r["status"] == "ok":
                 met = r.get("metrics") or {}
+                dn = met.get("denoised") if isinstance(met.get("denoised"), dict) else {}
                 rows.append((m["name"], scene, m.get("reference") or "",
-                             *[met.get(k) for k in keys], r["seconds"], r["compile_seconds"]))
+                             *[met.get(k) for k in keys], *[dn.get(k) for k in clean],
+                             r["seconds"], r["compile_seconds"]))
     atomic_write_text(os.path.join(out, "renders.csv"), _csv(
-        rows, ["material", "scene", "reference", *keys, "seconds", "compile_seconds"]))
+        rows, ["material", "scene", "reference", *keys,
+               *[f"{k}_noise_free" if k != "delta_e2000_noise" else k for k in clean],
+               "seconds", "compile_seconds"]))
 
 
 def write_results(spec, job_list, results, stats, out, wall, partial=False):
