@@ -326,9 +326,16 @@ def _report_strategies(m):
         else ("lobe",)
 
 
-def _wmse(test, ref, norm):
-    """mean((test - ref)^2 / (norm^2 + eps)): relMSE with another image's normalisation."""
-    return float(np.mean((test - ref) ** 2 / (norm ** 2 + _EPS)))
+def _wmse(test, ref, norm, mask=None):
+    """mean((test - ref)^2 / (norm^2 + eps)): relMSE with another image's normalisation,
+    over the pixels of ``mask`` (where the material is seen)."""
+    return _over(((test - ref) ** 2 / (norm ** 2 + _EPS)), mask)
+
+
+def _over(per_channel, mask):
+    """The mean over channels and the pixels of ``mask`` (each by its share)."""
+    x = np.asarray(per_channel, np.float64)
+    return metrics.mean(x.mean(axis=-1), metrics.weights(mask, x.shape))
 
 
 def _converged(c, measured, failed):
@@ -369,6 +376,7 @@ def _converged(c, measured, failed):
         k = len(parts)
         out[m.name] = {"image": parts.mean(0), "var": parts.var(0, ddof=1) / k,
                        "noise": (parts[0] - parts[1]) / math.sqrt(2 * k),
+                       "mask": runs[m.name][0].mask,
                        "spp": part[m.name] * k,
                        "timing": cost.timing(runs[m.name]), "strategy": own_strategy(m)}
     return out
@@ -376,21 +384,16 @@ def _converged(c, measured, failed):
 
 def _bias(mc, rc):
     """The bias floor of the converged ``mc`` against the converged ``rc`` (module
-    docstring)."""
-    m, r = mc["image"], rc["image"]
-    norm = r ** 2 + _EPS
-    raw = (m - r) ** 2 / norm
-    noise = (mc["var"] + rc["var"]) / norm
-    d = (raw - noise).mean(axis=-1).ravel()               # per pixel
-    b = float(d.mean())
-    stderr = float(d.std(ddof=1) / math.sqrt(d.size))
-    de_raw = metrics.delta_e2000_mean(m, r)
-    de_noise = metrics.delta_e2000_mean(r + mc["noise"] + rc["noise"], r)
-    return {"relmse": max(b, 0.0), "relmse_estimate": b, "relmse_raw": float(raw.mean()),
-            "relmse_noise": float(noise.mean()), "relmse_stderr": stderr,
+    docstring), over the pixels where the material is seen:
+    :func:`brdfkit.metrics.denoised`."""
+    d = metrics.denoised(mc["image"], rc["image"], mc["var"], rc["var"], mc["noise"],
+                         rc["noise"], mask=mc.get("mask"))
+    b, stderr = d["relmse_estimate"], d["relmse_stderr"]
+    return {"relmse": d["relmse"], "relmse_estimate": b, "relmse_raw": d["relmse_raw"],
+            "relmse_noise": d["relmse_noise"], "relmse_stderr": stderr,
             "resolved": bool(b > BIAS_SIGMAS * stderr),
-            "delta_e_mean": math.sqrt(max(de_raw ** 2 - de_noise ** 2, 0.0)),
-            "delta_e_raw": de_raw, "delta_e_noise": de_noise}
+            "delta_e_mean": d["delta_e2000_mean"],
+            "delta_e_raw": d["delta_e2000_mean_raw"], "delta_e_noise": d["delta_e2000_noise"]}
 
 
 def run(config):
@@ -454,15 +457,16 @@ def _series(c, m, index, conv):
             img = r.image.astype(np.float64)
             rows["spp"].append(s)
             rows["seconds"].append(r.seconds)
-            rows["relmse"].append(_wmse(img, own["image"], own["image"]) -
-                                  float(np.mean(own["var"] / (own["image"] ** 2 + _EPS))))
-            rows["delta_e_mean"].append(metrics.delta_e2000_mean(img, own["image"]))
+            mask = own.get("mask")
+            rows["relmse"].append(_wmse(img, own["image"], own["image"], mask) -
+                                  _over(own["var"] / (own["image"] ** 2 + _EPS), mask))
+            rows["delta_e_mean"].append(metrics.delta_e2000_mean(img, own["image"], mask))
             if rc is not None:
                 rimg = rc["image"]
-                total.append(_wmse(img, rimg, rimg) -
-                             float(np.mean(rc["var"] / (rimg ** 2 + _EPS))))
-                vs_ref.append(_wmse(img, own["image"], rimg) -
-                              float(np.mean(own["var"] / (rimg ** 2 + _EPS))))
+                total.append(_wmse(img, rimg, rimg, mask) -
+                             _over(rc["var"] / (rimg ** 2 + _EPS), mask))
+                vs_ref.append(_wmse(img, own["image"], rimg, mask) -
+                              _over(own["var"] / (rimg ** 2 + _EPS), mask))
         rec = {"material": m.name, "strategy": strategy, **rows,
                "converged_spp": own["spp"], "reference": ref_name,
                "bias_floor": bias, "total_relmse": None,

@@ -44,18 +44,23 @@ FIT_RENDER_SEED = 0x5EED
 _CONVERGED = {}
 
 
-def converged_image(scene, material, spp, res, seed):
-    """A converged render (the scene's own integrator) of ``material`` at ``spp``,
-    ``res``, memoised in this process by the scene XML with the material and the
-    settings (:func:`brdfkit.render.reference_key`)."""
+def _converged(scene, material, spp, res, seed):
+    """(image, mask where the material is seen) of a converged render, memoised."""
     from ..render import reference_key, render
     key = reference_key(scene, material, res, spp, seed)
     if key not in _CONVERGED:
         if len(_CONVERGED) >= 64:
             _CONVERGED.clear()
-        _CONVERGED[key] = render(scene, material, spp=spp, res=res, seed=seed,
-                                 progress=False).image
+        r = render(scene, material, spp=spp, res=res, seed=seed, progress=False)
+        _CONVERGED[key] = (r.image, r.mask)
     return _CONVERGED[key]
+
+
+def converged_image(scene, material, spp, res, seed):
+    """A converged render (the scene's own integrator) of ``material`` at ``spp``,
+    ``res``, memoised in this process by the scene XML with the material and the
+    settings (:func:`brdfkit.render.reference_key`)."""
+    return _converged(scene, material, spp, res, seed)[0]
 
 
 def reference_image(scene, material, spp, res, seed=0):
@@ -66,10 +71,13 @@ def reference_image(scene, material, spp, res, seed=0):
 
 def image_error(scene, reference_material, fitted, spp, res, seed=0):
     """Mean ΔE2000 of ``fitted``'s (a Material) converged render against the
-    reference's in ``scene`` (both at ``spp``, ``res``; independent seeds)."""
+    reference's in ``scene`` (both at ``spp``, ``res``; independent seeds), over the
+    pixels where the material is seen."""
     from .. import metrics
-    return metrics.delta_e2000_mean(converged_image(scene, fitted, spp, res, seed + 1),
-                                    reference_image(scene, reference_material, spp, res, seed))
+    from ..render import REFERENCE_SEED_OFFSET
+    ref, mask = _converged(scene, reference_material, spp, res, seed + REFERENCE_SEED_OFFSET)
+    return metrics.delta_e2000_mean(converged_image(scene, fitted, spp, res, seed + 1), ref,
+                                    mask)
 
 
 def image_error_floor(scene, reference_material, spp, res, seed=0):

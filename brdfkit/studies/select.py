@@ -33,7 +33,10 @@ another BRDF off normal incidence and stays.
 
 **Error.**  Each candidate, and the reference, is rendered converged
 (``reference_spp`` in two independent halves); its error is the mean ΔE2000 of its
-converged image against the reference's.  ``noise_floor`` is the mean ΔE2000 that
+converged image against the reference's over the pixels where the material is seen,
+with the noise of both removed (:func:`brdfkit.metrics.denoised`, each image's
+per-pixel variance from its halves, (A - B)^2 / 4); ``error_raw`` is the measured one,
+``error_noise`` what the noise alone gives.  ``noise_floor`` is the mean ΔE2000 that
 the converged images' own noise alone gives: that of the reference's two halves
 against each other, divided by sqrt 2 (each half has twice the variance; for small
 noise ΔE2000 grows with the noise amplitude).
@@ -288,14 +291,17 @@ def converged(scene, material, spp, res, seeds):
             for s in seeds)
     ia, ib = a.image.astype(np.float64), b.image.astype(np.float64)
     m = (ia + ib) / 2
-    d = ((ia - ib) ** 2 / (m ** 2 + metrics.RELMSE_EPS)).mean(axis=-1).ravel() / 2
+    inside = a.mask > 0 if a.mask is not None else np.ones(m.shape[:2], bool)
+    d = ((ia - ib) ** 2 / (m ** 2 + metrics.RELMSE_EPS)).mean(axis=-1)[inside].ravel() / 2
     rel = float(d.mean())
     c = cost.noise_constant([half], [rel])
     c_se = half * float(d.std(ddof=1)) / math.sqrt(d.size) if d.size > 1 else float("nan")
     return {"image": m.astype(np.float32), "c": c, "c_se": c_se, "relmse": rel,
-            "half_spp": half,
+            "half_spp": half, "mask": a.mask,
+            # the mean of two halves: variance (a - b)^2 / 4, a noise image (a - b) / 2
+            "var": (ia - ib) ** 2 / 4, "noise": (ia - ib) / 2,
             "seconds": (a.seconds + b.seconds) / 2,
-            "halves_error": metrics.delta_e2000_mean(a.image, b.image)}
+            "halves_error": metrics.delta_e2000_mean(a.image, b.image, a.mask)}
 
 
 def time_code_paths(scene, chosen, res, repeats, min_seconds, seed):
@@ -444,9 +450,13 @@ def run(config):
                     errors.append(_error_record(material.name, str(scene), exc))
                     continue
                 shot = shots[key]
+                err = metrics.denoised(shot["image"], ref_shot["image"], shot["var"],
+                                       ref_shot["var"], shot["noise"], ref_shot["noise"],
+                                       mask=ref_shot["mask"])
                 rows.append({"model": material.name, "params": material.spec,
-                             "error": metrics.delta_e2000_mean(shot["image"],
-                                                               ref_shot["image"]),
+                             "error": err["delta_e2000_mean"],
+                             "error_raw": err["delta_e2000_mean_raw"],
+                             "error_noise": err["delta_e2000_noise"],
                              "seconds": None, "seconds_spread": None,
                              "seconds_per_spp": None, "seconds_per_spp_spread": None,
                              "timing_spp": None, "noise_constant": shot["c"],
