@@ -127,7 +127,7 @@ def test_one_reference_and_one_scene_keep_the_top_level_recommended_and_candidat
     assert d["scene"] == "point" and d["reference"] == "diffuse"
     assert len(d["matrix"]) == 1 and d["matrix"][0]["recommended"] == d["recommended"]
     assert d["candidates"] == d["matrix"][0]["candidates"] and len(d["candidates"]) >= 6
-    assert "recommended: lambert" in out.out
+    assert "recommended (simplest): lambert" in out.out
     assert os.path.exists(tmp_path / "s" / d["files"]["cost_error"])
 
 
@@ -219,7 +219,7 @@ def test_a_fit_that_did_not_converge_or_sits_at_a_bound_is_never_recommended():
 
     def row(model, error, seconds, fit=None):
         return {"model": model, "error": error, "seconds": seconds, "seconds_spread": 0.0,
-                "fit": fit}
+                "fit": fit, "complexity": 1}
     bad = sel.fit_status({"converged": False, "not_converged_reason": "relative loss 0.9"})
     edge = sel.fit_status({"converged": True, "at_bound": ["exponent"]})
     good = sel.fit_status({"converged": True, "at_bound": []})
@@ -231,3 +231,33 @@ def test_a_fit_that_did_not_converge_or_sits_at_a_bound_is_never_recommended():
     # at_bound: in the optimiser's coordinates, relative to the bound
     assert at_bound([np.log(1e5), 0.3], [(0.0, np.log(1e5)), (0.0, 1.0)], ["n", "ks"]) == ["n"]
     assert at_bound([2.0, 0.3], [(0.0, np.log(1e5)), (0.0, 1.0)], ["n", "ks"]) == []
+
+
+def test_simplest_is_the_lowest_rank_within_tolerance_and_fastest_says_its_speedup():
+    def row(model, rank, error, seconds, spread=0.0):
+        return {"model": model, "complexity": rank, "error": error, "seconds": seconds,
+                "seconds_spread": spread, "fit": None}
+    rows = [row("lambert", 0, 1.5, 0.004, 0.001), row("phong (fitted)", 1, 0.5, 0.002),
+            row("beckmann-0.1", 2, 0.2, 0.001, 0.0002), row("ggx-0.3", 2, 3.0, 0.0005)]
+    simplest = select._simplest(rows, 2.0)
+    assert simplest["model"] == "lambert"                 # slower, but the simplest
+    fastest = select._fastest(rows, 2.0, simplest)
+    assert fastest["model"] == "beckmann-0.1"             # ggx-0.3 is beyond tolerance
+    assert fastest["speedup_over_simplest"] == pytest.approx(4.0)
+    assert fastest["speedup_spread"] == pytest.approx(4.0 * np.hypot(0.25, 0.2))
+    assert select._simplest(rows, 0.1) is None and select._fastest(rows, 0.1, None) is None
+    assert [m.complexity for m in map(__import__("brdfkit.models", fromlist=["get"]).get,
+                                      ("lambert", "orennayar", "phong", "roughconductor"))] \
+        == [0, 1, 1, 2]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("metal", ['{"type": "roughconductor", "distribution": "ggx", '
+                                   '"alpha": 0.08, "material": "none"}', "gold-ggx-0.2"])
+def test_the_furnace_gives_lambert_as_the_simplest_and_says_it_ranks_albedo_only(metal):
+    d = select.run(select.Config(references=(resolve(metal),), scenes=("furnace",),
+                                 tolerance=2.0, res=24, reference_spp=128, min_seconds=0.05,
+                                 presets=False))
+    cell = d["matrix"][0]
+    assert cell["albedo_only"] is True
+    assert cell["simplest"]["model"] == "lambert" == cell["recommended"]["model"]

@@ -150,6 +150,23 @@ class Model:
         if self.lobe not in LOBES:
             raise ValueError(f"model {self.name}: lobe must be one of {LOBES}")
 
+    @property
+    def complexity(self):
+        """The model's complexity rank, for "the simplest model that is enough":
+
+        0. a constant BRDF, one albedo (Lambert, Mitsuba's ``diffuse``);
+        1. an albedo and one lobe-shape parameter, no Fresnel: Oren-Nayar (roughness
+           of a diffuse surface), Phong and Blinn-Phong (an exponent), the empirical
+           lobes with a diffuse base;
+        2. a microfacet model: a roughness, masking-shadowing and a Fresnel term of a
+           (complex) index of refraction, layered ones included.
+
+        The order is what a user pays in parameters to set and physics to trust, not
+        render time (which ``select`` measures separately)."""
+        if self.lobe == "microfacet":
+            return 2
+        return 0 if self.lobe == "diffuse" and self.family == "empirical" else 1
+
     def parameter(self, name):
         """The :class:`Parameter` called ``name`` (KeyError if there is none)."""
         for p in self.parameters:

@@ -309,8 +309,15 @@ def select(data, out):
                        f"{num(near['error'], '.2f')}</small>") if near else ""
             return f"<td class='notrun'>none within tolerance{closest}</td>"
         exact = " (exact)" if rec.get("exact") else ""
+        fast = c.get("fastest") if isinstance(c.get("fastest"), dict) else {}
+        faster = ""
+        if fast and fast.get("model") != rec.get("model"):
+            faster = (f"<br><small>fastest: {esc(fast['model'])}, "
+                      f"{num(fast.get('speedup_over_simplest'), '.2g')}× ± "
+                      f"{num(fast.get('speedup_spread'), '.1g')}</small>")
+        flat = "<br><small><i>albedo only</i></small>" if c.get("albedo_only") else ""
         return (f"<td><b>{esc(rec['model'])}</b>{exact}<br><small>ΔE {num(rec['error'], '.2f')}"
-                f" · {_duration(rec.get('seconds'))}</small></td>")
+                f" · {_duration(rec.get('seconds'))}</small>{faster}{flat}</td>")
     head = "".join(f"<th>{esc(s)}</th>" for s in scenes)
     matrix = "".join(f"<tr><th>{esc(r)}</th>{''.join(cell_html(r, s) for s in scenes)}</tr>"
                      for r in refs)
@@ -325,13 +332,16 @@ def select(data, out):
                      f"{' in ' + esc(e['scene']) if e.get('scene') else ''}: "
                      f"{esc(e['error'])}</li>" for e in data.get("errors", []))
     target = data.get("target")
-    how = (f"<p>Each cell: the cheapest candidate whose converged render is within mean ΔE2000 "
-           f"{num(data['tolerance'], 'g')} of the reference's, by cost = seconds to reach relMSE "
+    how = (f"<p>Each cell: the <b>simplest</b> model (Lambert &lt; Oren-Nayar, Phong, "
+           f"Blinn-Phong &lt; microfacet models) whose converged render is within mean "
+           f"ΔE2000 {num(data['tolerance'], 'g')} of the reference's (over the material's "
+           f"pixels, noise removed), ties to the cheaper; and the <b>fastest</b> within the "
+           f"tolerance with its speed-up over the simplest, by cost = seconds to reach relMSE "
            f"{num(target, 'g')} against its own converged image (seconds per spp from renders "
            f"of at least {num(data.get('min_seconds'), 'g')} s, times the spp its measured "
-           f"noise needs), at {data.get('res')}² pixels; a cost difference within the "
-           f"measurement's spread is a tie, which goes to the simpler model (the candidates' "
-           f"order). Fits are BRDF-space fits, one per reference.</p>") if target else ""
+           f"noise needs), at {data.get('res')}² pixels. <i>Albedo only</i>: a scene lit "
+           f"by a uniform environment alone shows only the directional albedo. Fits are "
+           f"BRDF-space fits, one per reference.</p>") if target else ""
     return (f"<h2 id='study-select'>Study: model selection for {esc(', '.join(refs))} in "
             f"{esc(', '.join(scenes))} (tolerance ΔE {data['tolerance']})</h2>{how}"
             f"<table><tr><th>reference \\ scene</th>{head}</tr>{matrix}</table>{figs}"

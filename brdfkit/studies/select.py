@@ -65,15 +65,23 @@ its cost cannot change the choice).  The spp needed are c / target, at least 1 (
 cost's spread is seconds x (relative spread of the seconds per spp + relative standard
 error of c).
 
-**Choice.**  The recommendation is the cheapest candidate with error <= tolerance;
-none qualifies -> ``recommended`` is null.  Candidates whose cost is within the
-larger of the two cost spreads of the cheapest are tied, and a tie goes to the
-simpler model, in the candidate order above: a difference the measurement cannot
-resolve is no reason for a more complex model.
+**Choice: the simplest model that is enough, and the fastest.**  Of the candidates
+with error <= tolerance (and a usable fit), ``simplest`` is the one of lowest
+complexity rank (:attr:`brdfkit.models.base.Model.complexity`: Lambert < Oren-Nayar,
+Phong, Blinn-Phong < microfacet models), ties in rank to the cheaper and ties in cost
+(within the larger of the two cost spreads) to the first in the candidate order;
+``fastest`` is the one with the least time to the noise target, with its
+``speedup_over_simplest`` and the error bar of that ratio (``speedup_spread``, the two
+cost spreads in quadrature).  ``recommended`` is ``simplest`` ("model no more than a
+scene needs"); none qualifies -> both null.  A scene whose every emitter is a uniform
+environment (the furnace) shows only the directional albedo: its cells say
+``albedo_only`` true, and a ranking there says nothing about the lobe.
 
 Data: ``{"references", "scenes", "tolerance", "target", ..., "matrix": [{"reference",
 "scene", "recommended": {"model", "params", "error", "seconds", ...} or null,
-"candidates": [...], "noise_floor", "same_as_reference", "not_loadable"}],
+"simplest" (the same), "fastest": {"model", ..., "speedup_over_simplest",
+"speedup_spread"} or null, "albedo_only", "candidates": [...], "noise_floor",
+"same_as_reference", "not_loadable"}],
 "timings": [{"scene", "code_path", "timed_with", "seconds_per_spp", "spread", "spp",
 "seconds"}],
 "errors": [...]}``; with one reference and one scene the top level also has that
@@ -382,22 +390,75 @@ def _error_record(material, scene, exc):
             "traceback": traceback.format_exc()}
 
 
-def _pick(rows, tolerance):
-    """The cheapest row within ``tolerance``, ties (within the larger cost spread) to
-    the first (simplest); None if no row qualifies.  A fitted candidate whose fit did
-    not converge or left a parameter at a bound (``fit["why"]``) never qualifies."""
-    ok = [r for r in rows if r["error"] <= tolerance and cost.finite_number(r["seconds"])
-          and not (r.get("fit") or {}).get("why")]
+def _complexity(material):
+    """The registry's complexity rank of ``material``'s model (3 for a model the
+    registry does not know: never preferred as the simpler)."""
+    m = models.model_of(material)
+    return m.complexity if m is not None else 3
+
+
+def _usable(rows, tolerance):
+    """Rows within ``tolerance``, timed, and whose fit (if any) can stand for the
+    reference: a fitted candidate that did not converge or left a parameter at a bound
+    (``fit["why"]``) never qualifies."""
+    return [r for r in rows if r["error"] <= tolerance and cost.finite_number(r["seconds"])
+            and not (r.get("fit") or {}).get("why")]
+
+
+def _spread(r):
+    s = r.get("seconds_spread")
+    return s if s is not None and math.isfinite(s) else 0.0
+
+
+def _simplest(rows, tolerance):
+    """The lowest-complexity row within ``tolerance`` (:attr:`Model.complexity`), ties
+    in rank to the cheaper, ties in cost (within the larger spread) to the first in the
+    candidate order; None if none qualifies."""
+    ok = _usable(rows, tolerance)
     if not ok:
         return None
-    cheapest = min(ok, key=lambda r: r["seconds"])
+    rank = min(r["complexity"] for r in ok)
+    same = [r for r in ok if r["complexity"] == rank]
+    cheapest = min(same, key=lambda r: r["seconds"])
+    tied = [r for r in same if r["seconds"] - cheapest["seconds"] <=
+            max(_spread(r), _spread(cheapest))]
+    return tied[0]
 
-    def spread(r):
-        s = r["seconds_spread"]
-        return s if s is not None and math.isfinite(s) else 0.0
-    tied = [r for r in ok if r["seconds"] - cheapest["seconds"] <=
-            max(spread(r), spread(cheapest))]
-    return tied[0]                      # rows keep the candidate order: simplest first
+
+def _fastest(rows, tolerance, simplest):
+    """The row within ``tolerance`` with the least time to the noise target, and its
+    speed-up over ``simplest`` with the error bar of that ratio (the two cost spreads
+    in quadrature); None if none qualifies."""
+    ok = _usable(rows, tolerance)
+    if not ok:
+        return None
+    best = min(ok, key=lambda r: r["seconds"])
+    out = {"model": best["model"], "error": best["error"], "seconds": best["seconds"],
+           "seconds_spread": best["seconds_spread"], "complexity": best["complexity"]}
+    if simplest is not None and best["seconds"] > 0:
+        ratio = simplest["seconds"] / best["seconds"]
+        rel = math.hypot(_spread(simplest) / simplest["seconds"] if simplest["seconds"] else 0,
+                         _spread(best) / best["seconds"])
+        out.update(speedup_over_simplest=ratio, speedup_spread=ratio * rel)
+    return out
+
+
+def _pick(rows, tolerance):
+    """The recommendation: the simplest candidate that is enough (:func:`_simplest`)."""
+    return _simplest(rows, tolerance)
+
+
+def albedo_only(scene):
+    """Whether ``scene`` shows only a material's directional albedo: every emitter a
+    uniform environment (Mitsuba's ``constant``), as in the furnace, where any two
+    BSDFs with one albedo look alike and a ranking says nothing about the lobe."""
+    from .. import scenes as _scenes
+    try:
+        emitters = _scenes.load(scene, None).emitters()
+    except Exception:           # the renders say why the scene does not load
+        return False
+    return bool(emitters) and all(str(e).startswith("ConstantBackgroundEmitter")
+                                  for e in emitters)
 
 
 def _cost(row, timing, target):
@@ -432,6 +493,7 @@ def run(config):
             errors.append(_error_record(ref.name, None, exc))
     matrix, timings = [], []
     for scene in config.scenes:
+        flat = albedo_only(scene)
         shots, cells = {}, []                  # BSDF spec -> converged record
         for ref, kept, same_ref, refused in prepared:
             try:
@@ -463,6 +525,7 @@ def run(config):
                              "noise_constant_se": shot["c_se"], "noise_spp": shot["half_spp"],
                              "noise_relmse": shot["relmse"],
                              "code_path": code_path(material), "same_as": same_as,
+                             "complexity": _complexity(material),
                              "exact": exact, "fit": getattr(material, "fit", None),
                              "_material": material, "_per": shot["seconds"] / shot["half_spp"]})
             cells.append({"reference": ref.name, "scene": str(scene),
@@ -489,7 +552,11 @@ def run(config):
                 if timed.get(row["code_path"]):
                     _cost(row, timed[row["code_path"]], config.target)
                 del row["_material"], row["_per"]
-            cell["recommended"] = _pick(cell["candidates"], config.tolerance)
+            cell["simplest"] = _simplest(cell["candidates"], config.tolerance)
+            cell["fastest"] = _fastest(cell["candidates"], config.tolerance,
+                                       cell["simplest"])
+            cell["recommended"] = cell["simplest"]
+            cell["albedo_only"] = flat
             matrix.append(cell)
     data = {"references": [r.name for r in config.references],
             "reference_bsdfs": [r.spec for r in config.references],
@@ -595,6 +662,22 @@ def _seconds(v):
     return "-" if v is None else f"{v:.3g}"
 
 
+def _choice_lines(cell):
+    """The terminal's lines for one cell's choice: simplest (recommended), fastest."""
+    rec, fast = cell.get("simplest"), cell.get("fastest")
+    out = [f"recommended (simplest): {rec['model'] if rec else 'none within the tolerance'}"]
+    if fast:
+        ratio = fast.get("speedup_over_simplest")
+        spread = fast.get("speedup_spread")
+        out.append(f"fastest: {fast['model']}" + (
+            f" ({ratio:.2g}x the simplest's speed, ± {spread:.1g})"
+            if ratio is not None and spread is not None else ""))
+    if cell.get("albedo_only"):
+        out.append("this scene shows only the directional albedo: the ranking says "
+                   "nothing about the lobe")
+    return out
+
+
 def summary(data):
     """Lines for the terminal: the candidates of a single cell, or the matrix."""
     lines = []
@@ -603,16 +686,21 @@ def summary(data):
         lines += [f"{r['model'][:27]:<28}{r['error']:>12.2f}{_seconds(r['seconds']):>13}"
                   + (f"  fit not usable: {r['fit']['why']}" if (r.get("fit") or {}).get("why")
                      else "") for r in data["candidates"]]
-        rec = data["recommended"]
-        lines.append(f"recommended: {rec['model'] if rec else 'none within the tolerance'}")
+        cell = data["matrix"][0] if data["matrix"] else {}
+        lines += _choice_lines(cell)
     else:
         width = max([len(r) for r in data["references"]] + [9]) + 2
         lines.append(f"{'reference':<{width}}{'scene':<18}recommended (mean dE2000, s to "
                      f"relMSE {data['target']:g})")
         for c in data["matrix"]:
             rec = c["recommended"]
+            fast = c.get("fastest") or {}
             what = (f"{rec['model']} ({rec['error']:.2f}, {_seconds(rec['seconds'])} s)"
                     if rec else "none within the tolerance")
+            if rec and fast and fast.get("model") != rec["model"]:
+                what += f"; fastest {fast['model']}"
+            if c.get("albedo_only"):
+                what += " [albedo only]"
             lines.append(f"{c['reference'][:width - 1]:<{width}}"
                          f"{os.path.basename(c['scene'])[:17]:<18}{what}")
     for e in data.get("errors", []):
