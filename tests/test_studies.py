@@ -379,3 +379,22 @@ def test_stability_heat_map_axes_are_the_points_own():
 
 
 STATES_VARIANCE = stability.STATES.index("variance")
+
+
+@pytest.mark.slow
+def test_an_image_fit_never_loses_to_its_brdf_space_start():
+    """Over two seeds and two scenes, the image-space fit's image error is at most the
+    BRDF-space fit's (the start is kept where the image fit cannot lower it), and a gain
+    comes with its standard error and a significance flag."""
+    from brdfkit.materials import resolve
+    from brdfkit.studies import fit
+    for seed in (0, 1):
+        d = fit.run(fit.Config(references=(resolve("beckmann-0.1"),), space="both",
+                               scene=("sky", "furnace"), res=16, spp=8, iterations=6,
+                               reference_spp=64, seed=seed))
+        assert len(d["disagreements"]) == 2, d["errors"]
+        for dis in d["disagreements"]:
+            assert dis["image_image_error"] <= dis["brdf_image_error"] + 1e-12, dis
+            assert dis["image_error_gain"] >= 0 and dis["image_error_gain_stderr"] >= 0
+            assert dis["significant"] == (dis["image_error_gain"]
+                                          > 2 * dis["image_error_gain_stderr"])

@@ -185,12 +185,15 @@ def fit(data, out):
                         for k, v in d["brdf_params"].items()
                         if v != d["image_params"].get(k))
             + f"; image error {num(d['brdf_image_error'], '.2f')} → "
-              f"{num(d['image_image_error'], '.2f')} ΔE2000 (noise floor "
-              f"{num(d['image_error_floor'], '.2f')})</li>" for d in dis)
+              f"{num(d['image_image_error'], '.2f')} ΔE2000, "
+            + (_gain_text(d)) + "</li>" for d in dis)
         worst = max(dis, key=lambda d: d["image_error_gain"])
-        note += (f"<p>Where the fits disagree (BRDF space → image space):</p><ul>{items}</ul>"
-                 f"<p>The largest gap: {esc(worst['reference'])} in {esc(worst['scene'])}, "
-                 f"{num(worst['image_error_gain'], '.2f')} ΔE2000.</p>")
+        note += (f"<p>Where the fits disagree (BRDF space → image space; the image fit "
+                 f"starts from the BRDF fit and keeps it where it cannot lower the image "
+                 f"error; a gain is significant beyond two standard errors, the two fits "
+                 f"rendered with common random numbers):</p><ul>{items}</ul>"
+                 f"<p>The largest gain: {esc(worst['reference'])} in {esc(worst['scene'])}, "
+                 f"{_gain_text(worst)}.</p>")
     cols = ("<th>space</th><th>scene</th>" if scened else "")
     image_col = "<th>image error (ΔE2000)</th>" if scened else ""
     files = data.get("files") or {}
@@ -346,6 +349,15 @@ def select(data, out):
             f"{esc(', '.join(scenes))} (tolerance ΔE {data['tolerance']})</h2>{how}"
             f"<table><tr><th>reference \\ scene</th>{head}</tr>{matrix}</table>{figs}"
             f"{details}" + (f"<ul>{errors}</ul>" if errors else ""))
+
+
+def _gain_text(d):
+    """How much the image fit lowered the image error, with its standard error."""
+    if d.get("kept_brdf_fit"):
+        return "the image fit did not lower it: the BRDF fit is kept"
+    gain = (f"{num(d.get('image_error_gain'), '.2f')} ± "
+            f"{num(d.get('image_error_gain_stderr'), '.2f')} ΔE2000")
+    return f"gain {gain}" if d.get("significant", True) else f"no significant gain ({gain})"
 
 
 #: ``{study name: fn(data, out) -> HTML section}``

@@ -18,6 +18,7 @@ from .base import StudyConfig, check_int, check_scene, require_lobe
 # The fits themselves, also importable from here (the study's public names):
 from .fit_brdf import _Layout, fit_model, fit_one, fitted_spec, walter_mirror_exponent
 from .fit_image import (converged_image, fit_image, image_error, image_error_floor,
+                        image_error_map,
                         reference_image)
 
 #: The study needs a vectorised (JIT) variant: its fits query the BSDFs in Dr.Jit
@@ -180,15 +181,24 @@ def run(config):
             except Exception as exc:
                 errors.append(_failure(r, exc, "image", str(s)))
                 continue
-            fits.append(rec)
             b = brdf_records.get(s)
-            if b is not None and b["image_error"] is not None and rec["converged"]:
+            if b is not None and b["image_error"] is not None and \
+                    rec.get("image_error") is not None and "fitted_bsdf" in rec:
+                gain, gain_se = _gain(s, r, b, rec, config)
+                # The image fit lost to its start, or did not converge and gained nothing
+                # it can show: the start is the better fit, and is returned.
+                if gain < 0 or (not rec["converged"] and not gain > SIGNIFICANT_SE * gain_se):
+                    rec = _kept_start(rec, b)
+                    gain = 0.0
                 disagreements.append({
                     "reference": r.name, "scene": str(s), "brdf_params": b["params"],
                     "image_params": rec["params"], "brdf_image_error": b["image_error"],
                     "image_image_error": rec["image_error"],
-                    "image_error_gain": b["image_error"] - rec["image_error"],
+                    "image_error_gain": gain, "image_error_gain_stderr": gain_se,
+                    "significant": bool(gain > SIGNIFICANT_SE * gain_se),
+                    "kept_brdf_fit": bool(rec.get("kept_brdf_fit")),
                     "image_error_floor": rec["image_error_floor"]})
+            fits.append(rec)
     failures = list(dict.fromkeys(
         ("image-space fit" if f.get("space") == "image" else "fit") + f" to {f['reference']}"
         + (f" in {f['scene']}" if f.get("space") == "image" else "")
@@ -201,6 +211,43 @@ def run(config):
                           "iterations": config.iterations,
                           "reference_spp": config.reference_spp},
             "disagreements": disagreements, "failures": failures, "errors": errors}
+
+
+#: A gain of the image fit over its BRDF-space start counts when it exceeds this many
+#: standard errors (over pixels, the two fits rendered with common random numbers).
+SIGNIFICANT_SE = 2.0
+
+
+def _gain(scene, reference, brdf, image, config):
+    """(gain, its standard error): the BRDF-space fit's mean ΔE2000 less the image
+    fit's, in ``scene``, pixel by pixel over the material's pixels (both fits'
+    renders share their random numbers and the reference's render)."""
+    import numpy as np
+
+    from .. import metrics
+    a, mask = image_error_map(scene, reference, fitted_material(brdf), config.reference_spp,
+                              config.res, config.seed)
+    b, _ = image_error_map(scene, reference, fitted_material(image), config.reference_spp,
+                           config.res, config.seed)
+    d = a - b
+    w = metrics.weights(mask, np.shape(d) + (3,)) if mask is not None else np.ones(d.shape)
+    gain = metrics.mean(d, w)
+    n_eff = float(w.sum() ** 2 / (w * w).sum())
+    spread = float(np.sqrt(np.sum(w * (d - gain) ** 2) / w.sum()))
+    return gain, spread / np.sqrt(n_eff)
+
+
+def _kept_start(image_rec, brdf_rec):
+    """The image-space record when its fit came out worse, in the image error it
+    minimises, than the BRDF-space fit it started from: that start, said so."""
+    keep = ("params", "fitted_bsdf", "tint", "image_error", "converged",
+            "not_converged_reason")
+    out = {**image_rec, **{k: brdf_rec[k] for k in keep if k in brdf_rec},
+           "kept_brdf_fit": True,
+           "image_fit_result": {k: image_rec.get(k) for k in keep}}
+    for k in (brdf_rec.get("params") or {}):
+        out[k] = brdf_rec["params"][k]
+    return out
 
 
 def fitted_material(fit):
@@ -346,10 +393,20 @@ def summary(data):
                           for k, v in params.items())
         lines.append(head + shown + (" tinted" if f.get("tint") else ""))
     for d in data.get("disagreements", []):
-        lines.append(f"{d['reference']} in {os.path.basename(d['scene'])}: the image-space fit "
-                     f"lowers the image error by {d['image_error_gain']:.2f} ΔE2000 "
-                     f"({d['brdf_image_error']:.2f} -> {d['image_image_error']:.2f}; noise "
-                     f"floor {d['image_error_floor']:.2f})")
+        where = f"{d['reference']} in {os.path.basename(d['scene'])}: "
+        se = d.get("image_error_gain_stderr")
+        if d.get("kept_brdf_fit"):
+            lines.append(where + "the image-space fit did not lower the image error of its "
+                         f"BRDF-space start ({d['brdf_image_error']:.2f}): the start is kept")
+        elif d.get("significant", True):
+            lines.append(where + f"the image-space fit lowers the image error by "
+                         f"{d['image_error_gain']:.2f} ± {se:.2f} ΔE2000 "
+                         f"({d['brdf_image_error']:.2f} -> {d['image_image_error']:.2f}; "
+                         f"noise floor {d['image_error_floor']:.2f})")
+        else:
+            lines.append(where + f"no significant gain from the image-space fit "
+                         f"({d['image_error_gain']:.2f} ± {se:.2f} ΔE2000, below "
+                         f"{SIGNIFICANT_SE:g} standard errors)")
     for e in data.get("errors", []):
         where = f" ({e.get('space')}" + (f", {e['scene']}" if e.get("scene") else "") + ")" \
             if e.get("space") else ""

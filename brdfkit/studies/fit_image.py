@@ -80,6 +80,16 @@ def image_error(scene, reference_material, fitted, spp, res, seed=0):
                                     mask)
 
 
+def image_error_map(scene, reference_material, fitted, spp, res, seed=0):
+    """(per-pixel ΔE2000, mask) behind :func:`image_error` (the same renders, memoised):
+    for differences of two fits' errors pixel by pixel (common random numbers)."""
+    from .. import metrics
+    from ..render import REFERENCE_SEED_OFFSET
+    ref, mask = _converged(scene, reference_material, spp, res, seed + REFERENCE_SEED_OFFSET)
+    return metrics.delta_e2000_map(converged_image(scene, fitted, spp, res, seed + 1), ref,
+                                   mask), mask
+
+
 def image_error_floor(scene, reference_material, spp, res, seed=0):
     """The noise floor under every image error: mean ΔE2000 of a second converged
     render of the reference itself (the candidates' seed) against the reference's."""
