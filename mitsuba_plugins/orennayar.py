@@ -44,6 +44,12 @@ sigma : float, default 0.3
     (representable in float32).  The coefficients saturate: x = sigma^2 is
     computed from min(sigma, 1e15).  Differentiable, and changing it through
     ``mi.traverse`` recompiles no kernel.
+sigma_prime : float, optional
+    Fujii's own parameter sigma' in [0, 1] (the ratio B/A), in place of ``sigma``
+    (``form='fujii'`` only; not both): A = 1 / (1 + (1/2 - 2/(3 pi)) sigma'),
+    B = sigma' A, so that sigma' = 1, which no ``sigma`` reaches (its map stops at
+    0.9), is available.  ``mi.traverse`` then holds ``sigma_prime`` instead of
+    ``sigma``.
 form : {'fujii', 'qualitative'}, default 'fujii'
 sampling : {'cosine', 'uniform'}, default 'cosine'
     ``form`` and ``sampling`` are fixed at load time; ``mi.traverse`` shows them
@@ -66,9 +72,9 @@ import math
 import drjit as dr
 import mitsuba as mi
 
-from ._common import (bsdf_base, check_range, check_stored_float, choice, get_reflectance,
-                      hemisphere_direction, hemisphere_pdf, sample_record, stored_code,
-                      stored_float, stored_rule, value_of)
+from ._common import (PluginParameterError, bsdf_base, check_range, check_stored_float,
+                      choice, get_reflectance, hemisphere_direction, hemisphere_pdf,
+                      sample_record, stored_code, stored_float, stored_rule, value_of)
 
 VARIANT = mi.variant()
 
@@ -89,6 +95,21 @@ def sigma_rule():
 def check_sigma(plugin, value):
     """sigma as a float, or :class:`PluginParameterError`."""
     return check_stored_float(plugin, "sigma", value, sigma_rule())
+
+
+def check_sigma_prime(plugin, value):
+    """Fujii's sigma' as a float in [0, 1], or :class:`PluginParameterError`."""
+    v = check_stored_float(plugin, "sigma_prime", value, "a float in [0, 1] (Fujii's sigma')")
+    if v > 1:
+        raise PluginParameterError(plugin, "sigma_prime", value,
+                                   "a float in [0, 1] (Fujii's sigma')")
+    return v
+
+
+def fujii_from_prime(prime):
+    """Fujii's (A, B) from his sigma' directly."""
+    a = 1 / (1 + FUJII_K * prime)
+    return a, prime * a
 
 
 def qualitative_coefficients(sigma):
@@ -119,7 +140,18 @@ class OrenNayar(bsdf_base()):
         self.m_sampling = choice(props, "orennayar", "sampling", SAMPLINGS, "cosine")
         self.m_form_code = stored_code(FORMS.index(self.m_form))
         self.m_sampling_code = stored_code(SAMPLINGS.index(self.m_sampling))
-        self.m_sigma = stored_float(check_sigma("orennayar", props.get("sigma", 0.3)))
+        self.m_prime = "sigma_prime" in props
+        if self.m_prime:
+            if "sigma" in props:
+                raise PluginParameterError("orennayar", "sigma_prime", props["sigma_prime"],
+                                           "either sigma or sigma_prime, not both")
+            if self.m_form != "fujii":
+                raise PluginParameterError("orennayar", "sigma_prime", props["sigma_prime"],
+                                           "used with form='fujii' only (Fujii's sigma')")
+            self._FLOATS = {"sigma_prime": "m_sigma"}
+            self.m_sigma = stored_float(check_sigma_prime("orennayar", props["sigma_prime"]))
+        else:
+            self.m_sigma = stored_float(check_sigma("orennayar", props.get("sigma", 0.3)))
         self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
         self.m_components = [self.m_flags]
         self._settle(load=True)
@@ -138,7 +170,10 @@ class OrenNayar(bsdf_base()):
         """Raise for a bad parameter; return the warnings to issue."""
         lo, hi = values["reflectance"]
         check_range("orennayar", "reflectance", lo, hi)
-        sigma = check_sigma("orennayar", values["sigma"])
+        if self.m_prime:
+            check_sigma_prime("orennayar", values["sigma_prime"])
+        else:
+            sigma = check_sigma("orennayar", values["sigma"])
         if self.m_form == "fujii":
             factor = 1.0
         else:
@@ -152,6 +187,8 @@ class OrenNayar(bsdf_base()):
 
     def _coefficients(self):
         sigma = value_of(self.m_sigma)
+        if self.m_prime:
+            return fujii_from_prime(sigma)
         return (fujii_coefficients if self.m_form == "fujii" else
                 qualitative_coefficients)(sigma)
 
@@ -185,12 +222,13 @@ class OrenNayar(bsdf_base()):
 
     def traverse(self, callback):
         callback.put("reflectance", self.m_reflectance, mi.ParamFlags.Differentiable)
-        callback.put("sigma", self.m_sigma, mi.ParamFlags.Differentiable)
+        callback.put("sigma_prime" if self.m_prime else "sigma", self.m_sigma,
+                     mi.ParamFlags.Differentiable)
         fixed = mi.ParamFlags.ReadOnly | mi.ParamFlags.NonDifferentiable
         callback.put("form", self.m_form_code, fixed)
         callback.put("sampling", self.m_sampling_code, fixed)
 
     def to_string(self):
         return (f"OrenNayar[\n  form = {self.m_form},\n  sampling = {self.m_sampling},\n"
-                f"  sigma = {value_of(self.m_sigma)},\n"
+                f"  {'sigma_prime' if self.m_prime else 'sigma'} = {value_of(self.m_sigma)},\n"
                 f"  reflectance = {self.m_reflectance}\n]")

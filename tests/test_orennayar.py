@@ -371,3 +371,31 @@ def test_gradient_of_a_render_matches_finite_differences(key, value, step):
 def test_registered_by_brdfkit_set_variant():
     import mitsuba_plugins
     assert "orennayar" in mitsuba_plugins.register()
+
+
+def test_fujii_sigma_prime_is_offered_directly_and_reaches_one(llvm_rgb):
+    """sigma_prime is Fujii's sigma' (B/A): at normal incidence s = 0, so the albedo is
+    rho A = rho / (1 + (1/2 - 2/(3 pi)) sigma'), reachable at sigma' = 1, which no
+    sigma gives (its map stops at 0.9); the same sigma' as a sigma's map is the same
+    BSDF; bad or conflicting inputs are refused naming sigma_prime."""
+    import math
+
+    from mitsuba_plugins.orennayar import fujii_coefficients
+    b = mi.load_dict({"type": "orennayar", "sigma_prime": 1.0, "reflectance": 0.8})
+    expected = 0.8 / (1 + 0.5 - 2 / (3 * math.pi))
+    albedo = float(energy.albedo_table([b], [0.0])["quadrature"].max())
+    assert albedo == pytest.approx(expected, rel=1e-4)
+    a_on, b_on = fujii_coefficients(0.3)
+    prime = float(b_on / a_on)
+    one = mi.load_dict({"type": "orennayar", "sigma": 0.3})
+    two = mi.load_dict({"type": "orennayar", "sigma_prime": prime})
+    rng = np.random.default_rng(0)
+    wi = query.spherical(np.arccos(rng.random(64)), 2 * np.pi * rng.random(64))
+    wo = query.spherical(np.arccos(rng.random(64)), 2 * np.pi * rng.random(64))
+    assert np.allclose(query.evaluate(one, wi, wo), query.evaluate(two, wi, wo), rtol=1e-5)
+    params = mi.traverse(two)
+    assert "sigma_prime" in params and "sigma" not in params
+    for bad in ({"sigma_prime": 0.5, "sigma": 0.3}, {"sigma_prime": 0.5, "form": "qualitative"},
+                {"sigma_prime": 1.5}, {"sigma_prime": -0.1}):
+        with pytest.raises(Exception, match="sigma_prime"):
+            mi.load_dict({"type": "orennayar", **bad})
