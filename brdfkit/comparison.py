@@ -66,7 +66,7 @@ def compare_to_reference(image, ref, label, folder, mask=None, legend=True, nois
         de = None
     out = _metrics.compare(image, ref, delta_e_map=de, mask=mask)
     if noise is not None and all(x is not None for x in noise) and not bad.any():
-        out["denoised"] = _metrics.denoised(image, ref, *noise, mask=mask)
+        out["denoised"] = _metrics.denoised(image, ref, *noise, mask=mask, delta_e_map=de)
     return out
 
 

@@ -66,6 +66,21 @@ def mean(values, w=None):
     return float(np.mean(values) if w is None else np.sum(values * w) / np.sum(w))
 
 
+def mean_stderr(values, w=None):
+    """(mean, standard error of the mean) of per-pixel ``values`` (H, W), each pixel
+    weighted by ``w`` (:func:`weights`; all alike by default): the weighted sample
+    variance with Bessel's correction for the effective count (sum w)^2 / sum w^2,
+    which is n - 1 for equal weights."""
+    values = np.asarray(values, np.float64)
+    w = np.ones(values.shape) if w is None else np.asarray(w, np.float64)
+    m = float(np.sum(values * w) / np.sum(w))
+    n_eff = float(np.sum(w) ** 2 / np.sum(w * w))
+    if n_eff <= 1:
+        return m, float("nan")
+    var = float(np.sum(w * (values - m) ** 2) / np.sum(w)) * n_eff / (n_eff - 1)
+    return m, float(np.sqrt(var / n_eff))
+
+
 def percentile(values, q, w=None):
     """The ``q``-th percentile of per-pixel ``values``, each pixel counted with its
     weight ``w`` (the smallest value whose cumulative weight reaches q %).
@@ -228,7 +243,8 @@ def flip(test, ref, mask=None):
     return mean(np.asarray(err, np.float64).reshape(ref.shape[:2]), w)
 
 
-def denoised(test, ref, var_test, var_ref, noise_test, noise_ref, mask=None):
+def denoised(test, ref, var_test, var_ref, noise_test, noise_ref, mask=None,
+             delta_e_map=None):
     """The errors of ``test`` against ``ref`` with the noise of both taken out (the
     images independent; ``var_*`` each one's per-pixel variance, ``noise_*`` one
     noise-only image of it, :attr:`brdfkit.render.RenderResult.variance`):
@@ -242,23 +258,21 @@ def denoised(test, ref, var_test, var_ref, noise_test, noise_ref, mask=None):
       BSDF at these sample counts differ by); good when bias or noise dominates,
       as :mod:`brdfkit.studies.convergence` does for its bias floors.
 
-    All over the pixels of ``mask`` (all by default), each weighted by its share."""
+    All over the pixels of ``mask`` (all by default), each weighted by its share;
+    ``delta_e_map``: the raw ΔE2000 map where the caller has it (same mask)."""
     test, ref = _check(test, ref)
     w = weights(mask, ref.shape)
     norm = ref ** 2 + RELMSE_EPS
     raw = ((test - ref) ** 2 / norm).mean(axis=-1)
     noise = ((np.asarray(var_test, np.float64) + np.asarray(var_ref, np.float64))
              / norm).mean(axis=-1)
-    d = raw - noise
-    ww = np.ones(d.shape) if w is None else w
-    est = float(np.sum(d * ww) / np.sum(ww))
-    n_eff = float(np.sum(ww) ** 2 / np.sum(ww * ww))
-    spread = float(np.sqrt(np.sum(ww * (d - est) ** 2) / np.sum(ww)))
-    de_raw = delta_e2000_mean(test, ref, mask)
+    est, stderr = mean_stderr(raw - noise, w)
+    de_raw = (mean(delta_e_map, w) if delta_e_map is not None
+              else delta_e2000_mean(test, ref, mask))
     de_noise = delta_e2000_mean(ref + np.asarray(noise_test, np.float64)
                                 + np.asarray(noise_ref, np.float64), ref, mask)
     return {"relmse": max(est, 0.0), "relmse_estimate": est, "relmse_raw": mean(raw, w),
-            "relmse_noise": mean(noise, w), "relmse_stderr": spread / np.sqrt(n_eff),
+            "relmse_noise": mean(noise, w), "relmse_stderr": stderr,
             "delta_e2000_mean": float(np.sqrt(max(de_raw ** 2 - de_noise ** 2, 0.0))),
             "delta_e2000_mean_raw": de_raw, "delta_e2000_noise": de_noise}
 

@@ -128,7 +128,7 @@ def difference_image(err, mask=None, label=None, scale=DELTA_E_SCALE, legend=Tru
     rgb = lut[np.round(idx).astype(int)]
     if mask is not None:
         rgb[~(np.asarray(mask) > 0)] = OUTSIDE_COLOUR
-    rgb[~np.isfinite(err)] = (255, 0, 255)
+    rgb[~np.isfinite(err)] = [int(BAD_COLOUR[i:i + 2], 16) for i in (1, 3, 5)]
     k = max(1, math.ceil(256 / w))
     rgb = np.repeat(np.repeat(rgb, k, axis=0), k, axis=1)
     if not legend:

@@ -151,6 +151,13 @@ class ProcessPool:
         if fut is not None and not fut.done():
             fut.set_exception(error)
 
+    def _crashed(self, i):
+        """Worker ``i`` died: its job fails naming how, and a fresh worker takes over."""
+        w = self._pool[i]
+        w.proc.join(5)
+        self._replace(i, JobCrashed(f"the worker process running this job "
+                                    f"{_signal_text(w.proc.exitcode)}"))
+
     def _poll(self, timeout):
         from multiprocessing.connection import wait
         busy = [(i, w) for i, w in enumerate(self._pool) if w.task is not None]
@@ -167,9 +174,7 @@ class ProcessPool:
                 try:
                     status, value = w.conn.recv()
                 except (EOFError, OSError):
-                    w.proc.join(5)
-                    self._replace(i, JobCrashed(f"the worker process running this job "
-                                                f"{_signal_text(w.proc.exitcode)}"))
+                    self._crashed(i)
                     continue
                 if status == "started":
                     w.task = (w.task[0], time.monotonic())
@@ -180,9 +185,7 @@ class ProcessPool:
                 else:
                     fut.set_exception(value)
             elif w.proc.sentinel in ready:
-                w.proc.join(5)
-                self._replace(i, JobCrashed(f"the worker process running this job "
-                                            f"{_signal_text(w.proc.exitcode)}"))
+                self._crashed(i)
             elif self.job_timeout and w.task[1] is not None and \
                     time.monotonic() - w.task[1] >= self.job_timeout:
                 self._replace(i, JobTimedOut(f"ran past the job timeout of "

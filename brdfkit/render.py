@@ -222,14 +222,14 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=N
         if bar is not None:
             bar.close()
         dr.set_flag(dr.JitFlag.KernelHistory, False)
-    image = (accum / passes).astype(np.float32)
+    mean = accum / passes
+    image = mean.astype(np.float32)
     compile_s = compile_ms / 1000.0
     mask = material_mask(loaded)
     variance = noise_image = None
-    if noise and passes >= 2:
-        mean = accum / passes
-        variance = (np.maximum(squares / passes - mean * mean, 0.0) * passes / (passes - 1)
-                    / passes).astype(np.float32)
+    if noise and passes >= 2:      # the passes' sample variance / passes
+        variance = (np.maximum(squares / passes - mean * mean, 0.0)
+                    / (passes - 1)).astype(np.float32)
         noise_image = ((first[0] - first[1]) / np.sqrt(2 * passes)).astype(np.float32)
     return RenderResult(image, str(scene), material.name, spp, width, int(seed), mi.variant(),
                         max(wall - compile_s, 0.0), compile_s,

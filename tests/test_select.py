@@ -226,8 +226,8 @@ def test_a_fit_that_did_not_converge_or_sits_at_a_bound_is_never_recommended():
     assert bad["why"] == "relative loss 0.9" and "exponent" in edge["why"] and good["why"] is None
     rows = [row("phong (fitted)", 0.1, 0.001, bad), row("blinnphong (fitted)", 0.2, 0.002, edge),
             row("ggx-0.1", 0.5, 0.01, None), row("phong-2 (fitted)", 0.3, 0.02, good)]
-    assert sel._pick(rows, 2.0)["model"] == "ggx-0.1"
-    assert sel._pick(rows[:2], 2.0) is None
+    assert sel._simplest(rows, 2.0)["model"] == "ggx-0.1"
+    assert sel._simplest(rows[:2], 2.0) is None
     # at_bound: in the optimiser's coordinates, relative to the bound
     assert at_bound([np.log(1e5), 0.3], [(0.0, np.log(1e5)), (0.0, 1.0)], ["n", "ks"]) == ["n"]
     assert at_bound([2.0, 0.3], [(0.0, np.log(1e5)), (0.0, 1.0)], ["n", "ks"]) == []

@@ -19,7 +19,7 @@ import signal
 import time
 
 from ..errors import EnvironmentProblem, ParameterError
-from ..pool import JobCrashed, JobTimedOut, ProcessPool, die_with_parent  # noqa: F401
+from ..pool import JobCrashed, JobTimedOut, ProcessPool, die_with_parent
 
 def _init_worker(variant, plugins=(), parent_pid=None):
     if parent_pid is not None:

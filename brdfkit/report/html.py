@@ -21,6 +21,7 @@ from .. import plots
 from ..comparison import folder_name
 from ..io import atomic_write_text
 from ..materials import spec_key
+from .results import RESULTS, check_result
 
 TEMPLATE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "template.html")
 CHECK_ORDER = ("energy", "reciprocity", "sampling", "finite")
@@ -28,7 +29,7 @@ CHECK_ORDER = ("energy", "reciprocity", "sampling", "finite")
 RESULT_TEXT = {"pass": "pass", "warn": "warn", "FAIL": "FAIL", "xfail": "xfail (expected)",
                "skipped": "skipped (not tested)",
                "XPASS": "XPASS (expected to fail)", "error": "error", "not run": "not run"}
-ORDER = ("error", "FAIL", "XPASS", "not run", "warn", "xfail", "skipped", "pass")
+ORDER = RESULTS
 
 
 def esc(x):
@@ -59,14 +60,7 @@ def _first_seed(entry):
 
 def _result_of(rec):
     """A check record's result (written by stage one; derived for older results.json)."""
-    if "result" in rec:
-        return rec["result"]
-    if rec.get("status") == "not run":
-        return "not run"
-    if rec.get("status") != "ok":
-        return "error"
-    verdict = rec.get("verdict") or ("pass" if rec.get("passed") else "fail")
-    return {"pass": "pass", "warn": "warn", "skipped": "skipped"}.get(verdict, "FAIL")
+    return rec["result"] if "result" in rec else check_result(rec)
 
 
 def _slugs(doc):

@@ -81,26 +81,18 @@ def _study_settings(params):
     return {"scenes": params["scenes"], **settings} if "scenes" in params else settings
 
 
-def _study_scene_texts(cfg):
-    """``{scene: XML text}`` of the scenes a study's configuration renders (its
-    ``scene`` and ``scenes`` fields, defaults included), so that an edited scene file
-    changes the study job's hash as it does a render's."""
+def _study_scenes(cfg):
+    """``({scene: XML text}, {scene: {file: SHA-256}})`` of the scenes a study's
+    configuration renders (its ``scene`` and ``scenes`` fields, defaults included), so
+    that an edited scene file, or a file it names, changes the study job's hash as it
+    does a render's; the second only for scenes that name files."""
     names = []
     for field in ("scene", "scenes"):
         value = getattr(cfg, field, None)
         names += [value] if isinstance(value, str) else list(value or ())
-    return {str(n): _scene_params(n)["text"] for n in dict.fromkeys(names)}
-
-
-def _study_scene_files(cfg):
-    """``{scene: {file: SHA-256}}`` of the files the study's scenes name (only scenes
-    that name some)."""
-    names = []
-    for field in ("scene", "scenes"):
-        value = getattr(cfg, field, None)
-        names += [value] if isinstance(value, str) else list(value or ())
-    out = {str(n): _scene_params(n).get("files") for n in dict.fromkeys(names)}
-    return {k: v for k, v in out.items() if v}
+    scenes_ = {str(n): _scene_params(n) for n in dict.fromkeys(names)}
+    return ({n: p["text"] for n, p in scenes_.items()},
+            {n: p["files"] for n, p in scenes_.items() if p.get("files")})
 
 
 def plan(spec):
@@ -167,8 +159,7 @@ def plan(spec):
         if "scenes" in module(study).Config.__dataclass_fields__ and "scenes" not in settings:
             params["scenes"] = list(spec["scenes"])
         cfg = _study_config(params, spec["materials"])
-        params["scene_texts"] = _study_scene_texts(cfg)
-        scene_files = _study_scene_files(cfg)
+        params["scene_texts"], scene_files = _study_scenes(cfg)
         if scene_files:
             params["scene_files"] = scene_files
         # A study that splits into parts (``parts``/``run_part``/``merge``) runs each part

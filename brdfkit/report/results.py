@@ -237,7 +237,9 @@ def write_csvs(doc, out):
         "quadrature_error"]))
     rows = []
     keys = ("relmse", "rmse", "delta_e2000_mean", "delta_e2000_p95", "flip")
-    clean = ("relmse", "delta_e2000_mean", "delta_e2000_noise")      # metrics["denoised"]
+    #: metrics["denoised"] key -> CSV column
+    clean = {"relmse": "relmse_noise_free", "delta_e2000_mean": "delta_e2000_mean_noise_free",
+             "delta_e2000_noise": "delta_e2000_noise"}
     for m in doc["materials"]:
         for scene, r in m["renders"].items():
             if r["status"] == "ok":
@@ -248,7 +250,7 @@ def write_csvs(doc, out):
                              r["seconds"], r["compile_seconds"]))
     atomic_write_text(os.path.join(out, "renders.csv"), _csv(
         rows, ["material", "scene", "reference", *keys,
-               *[f"{k}_noise_free" if k != "delta_e2000_noise" else k for k in clean],
+               *clean.values(),
                "seconds", "compile_seconds"]))
 
 

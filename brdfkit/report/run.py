@@ -20,7 +20,8 @@ import time
 
 from ..io import MANIFEST, check_output_dir, warn
 from . import jobs as _jobs
-from .executors import JobCrashed, JobTimedOut, check_executor, make_executor
+from ..pool import JobCrashed, JobTimedOut
+from .executors import check_executor, make_executor
 from .folder import check_folder, remove_job_folder, write_mark, written_figures
 from .lock import FolderLock
 from .results import write_results

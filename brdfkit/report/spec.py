@@ -132,8 +132,8 @@ DEFAULT_SPEC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__fi
                             "data", "default.toml")
 #: The longest job timeout a spec or --job-timeout may set: a week.
 MAX_JOB_TIMEOUT = 7 * 24 * 3600
-KNOWN = {"name", "variant", "plugins", "seeds", "job_timeout", "materials", "scenes", "checks", "studies",
-         "render", "tolerances", "expected_failures", "references"}
+KNOWN = {"name", "variant", "plugins", "seeds", "job_timeout", "materials", "scenes", "checks",
+         "studies", "render", "tolerances", "expected_failures", "references"}
 
 
 def _defaults():

@@ -222,19 +222,12 @@ def _gain(scene, reference, brdf, image, config):
     """(gain, its standard error): the BRDF-space fit's mean ΔE2000 less the image
     fit's, in ``scene``, pixel by pixel over the material's pixels (both fits'
     renders share their random numbers and the reference's render)."""
-    import numpy as np
-
     from .. import metrics
     a, mask = image_error_map(scene, reference, fitted_material(brdf), config.reference_spp,
                               config.res, config.seed)
     b, _ = image_error_map(scene, reference, fitted_material(image), config.reference_spp,
                            config.res, config.seed)
-    d = a - b
-    w = metrics.weights(mask, np.shape(d) + (3,)) if mask is not None else np.ones(d.shape)
-    gain = metrics.mean(d, w)
-    n_eff = float(w.sum() ** 2 / (w * w).sum())
-    spread = float(np.sqrt(np.sum(w * (d - gain) ** 2) / w.sum()))
-    return gain, spread / np.sqrt(n_eff)
+    return metrics.mean_stderr(a - b, metrics.weights(mask, a.shape))
 
 
 def _kept_start(image_rec, brdf_rec):

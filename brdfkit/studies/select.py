@@ -299,11 +299,11 @@ def converged(scene, material, spp, res, seeds):
             for s in seeds)
     ia, ib = a.image.astype(np.float64), b.image.astype(np.float64)
     m = (ia + ib) / 2
-    inside = a.mask > 0 if a.mask is not None else np.ones(m.shape[:2], bool)
-    d = ((ia - ib) ** 2 / (m ** 2 + metrics.RELMSE_EPS)).mean(axis=-1)[inside].ravel() / 2
-    rel = float(d.mean())
+    inside = None if a.mask is None else (a.mask > 0).astype(float)
+    d = ((ia - ib) ** 2 / (m ** 2 + metrics.RELMSE_EPS)).mean(axis=-1) / 2
+    rel, se = metrics.mean_stderr(d, inside)
     c = cost.noise_constant([half], [rel])
-    c_se = half * float(d.std(ddof=1)) / math.sqrt(d.size) if d.size > 1 else float("nan")
+    c_se = half * se
     return {"image": m.astype(np.float32), "c": c, "c_se": c_se, "relmse": rel,
             "half_spp": half, "mask": a.mask,
             # the mean of two halves: variance (a - b)^2 / 4, a noise image (a - b) / 2
@@ -441,11 +441,6 @@ def _fastest(rows, tolerance, simplest):
                          _spread(best) / best["seconds"])
         out.update(speedup_over_simplest=ratio, speedup_spread=ratio * rel)
     return out
-
-
-def _pick(rows, tolerance):
-    """The recommendation: the simplest candidate that is enough (:func:`_simplest`)."""
-    return _simplest(rows, tolerance)
 
 
 def albedo_only(scene):

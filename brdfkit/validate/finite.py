@@ -88,8 +88,9 @@ def finite(bsdf, modes=("radiance", "importance")):
         s = query.sample(bsdf, wi_s[i_idx], u1[u_idx],
                          np.stack([u2x[u_idx], u2y[u_idx]], -1), mode)
         pdf = s["pdf"]
-        none = ~(np.abs(s["weight"]).max(axis=0) > 0) & np.isfinite(s["weight"]).all(axis=0) \
-            | (pdf == 0) | np.isnan(pdf)                   # "no sample"
+        zero_weight = ~(np.abs(s["weight"]).max(axis=0) > 0) & \
+            np.isfinite(s["weight"]).all(axis=0)
+        none = zero_weight | (pdf == 0) | np.isnan(pdf)      # "no sample"
         bad = ~none & (_bad(s["weight"]).any(axis=0) | _bad(pdf)
                        | ~np.isfinite(s["wo"]).all(axis=1))
         total += len(bad)
