@@ -83,18 +83,6 @@ def check_material_alone(material, seed=0, significance=0.01, checks=tuple(CHECK
             "checks": out}
 
 
-def _init_isolated(variant, records, parent_pid):
-    import signal
-
-    from . import set_variant
-    from .plugins import ensure_imported
-    from .pool import die_with_parent
-    die_with_parent(parent_pid)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)     # the parent handles Ctrl-C
-    set_variant(variant)
-    ensure_imported(records)
-
-
 def uses_plugins(material, names):
     """Whether ``material``'s BSDF (at any depth: a blend, a twosided) is of a type in
     ``names``."""
@@ -122,12 +110,13 @@ class Isolated:
     def __init__(self, variant, records):
         import os
 
-        from .pool import ProcessPool
-        self.pool = ProcessPool(_init_isolated, (variant, list(records), os.getpid()), 1)
+        from .pool import ProcessPool, init_worker
+        self.setup = (variant, list(records))
+        self.pool = ProcessPool(init_worker, (*self.setup, os.getpid()), 1)
 
     def check(self, material, **kwargs):
         from .pool import JobCrashed
-        fut = self.pool.submit(_check_kw, material, kwargs)
+        fut = self.pool.submit(_check_kw, material, kwargs, self.setup)
         self.pool.wait_first({fut})
         try:
             return self.pool.result(fut)
@@ -143,7 +132,11 @@ class Isolated:
         self.pool.close(cancel)
 
 
-def _check_kw(material, kwargs):
+def _check_kw(material, kwargs, setup):
+    """In the child: the variant and plugins (again, so that a failure there is this
+    check's error), then the check."""
+    from .plugins import ensure_variant
+    ensure_variant(*setup, param="--import")
     return check_material_alone(material, **kwargs)
 
 

@@ -134,9 +134,9 @@ def plugin_modules(path, source):
     it, every ``.py`` in a package), and of those they import, as Python finds them
     with the plugin's folder first on ``sys.path``."""
     folder = os.path.dirname(os.path.abspath(path))
-    out, todo, seen = {}, [(source, folder)], set()
+    out, todo, seen = {}, [source], set()
     while todo:
-        text, _ = todo.pop()
+        text = todo.pop()
         for name in _imports(text):
             found = _local_module(name, folder)
             if found is None or found in seen:
@@ -149,7 +149,7 @@ def plugin_modules(path, source):
                 out[os.path.relpath(file, folder)] = _sha256(file)
                 try:
                     with open(file, encoding="utf-8") as f:
-                        todo.append((f.read(), folder))
+                        todo.append(f.read())
                 except (OSError, UnicodeDecodeError):
                     pass
     return dict(sorted(out.items()))

@@ -123,6 +123,17 @@ def ensure_imported(records, param="--import"):
     return ran
 
 
+def ensure_variant(variant, records=(), param="plugins"):
+    """Set ``variant`` unless it is set, then run the user's plugin files (records of
+    :func:`plugin_record`) not yet run in this process and variant."""
+    import mitsuba as mi
+
+    from .variant import set_variant
+    if mi.variant() != variant:
+        set_variant(variant)
+    ensure_imported(records, param=param)
+
+
 def registered_names():
     """The BSDF names users' plugin files registered in this process (any variant)."""
     return {name for _, name in _registered}

@@ -47,6 +47,22 @@ def die_with_parent(parent_pid):
     threading.Thread(target=watch, name="brdfkit-parent-watchdog", daemon=True).start()
 
 
+def init_worker(variant, plugins=(), parent_pid=None):
+    """A worker's start: die with ``parent_pid``, ignore Ctrl-C (it goes to the whole
+    process group: the parent handles it and ends the workers; a worker must not die of
+    it half-way through writing a job), set ``variant`` and run the user's plugin
+    records.  A failure there is left to each job, which runs the same setup again
+    (:func:`brdfkit.plugins.ensure_variant`) and reports it as its own error."""
+    if parent_pid is not None:
+        die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from .plugins import ensure_variant
+    try:
+        ensure_variant(variant, plugins)
+    except Exception:
+        pass
+
+
 class JobCrashed(RuntimeError):
     """The worker process running a job died (a signal, os._exit, a native abort)."""
 

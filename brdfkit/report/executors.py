@@ -1,7 +1,9 @@
 """Where report jobs run: a local process pool (default) or Dask.
 
-Both expose ``submit(fn, *args) -> future``, ``wait_first(futures) -> (done,
-pending)`` and ``close(cancel)``.  Workers set the Mitsuba variant once (the local
+Both expose ``submit(fn, *args) -> job``, ``wait_first(jobs) -> (done, pending)``,
+``result(job)`` (raising :class:`~brdfkit.pool.JobCrashed` or
+:class:`~brdfkit.pool.JobTimedOut` for a job that crashed or ran too long) and
+``close(cancel)``.  Workers set the Mitsuba variant once (the local
 pool's initializer; on Dask the first job on a worker does it, later ones find
 it set), then run the user's plugin files the same way: every job carries them
 (:func:`brdfkit.report.jobs.run_job` runs those not yet run in its process).
@@ -15,24 +17,10 @@ does (Dask's own parent-alive pipe).
 """
 
 import os
-import signal
 import time
 
 from ..errors import EnvironmentProblem, ParameterError
-from ..pool import JobCrashed, JobTimedOut, ProcessPool, die_with_parent
-
-def _init_worker(variant, plugins=(), parent_pid=None):
-    if parent_pid is not None:
-        die_with_parent(parent_pid)
-    # Ctrl-C goes to the whole process group: the main process handles it (and ends
-    # the workers); a worker must not die of it half-way through writing a job.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from .jobs import ensure_variant
-    try:
-        ensure_variant(variant, plugins)
-    except Exception:       # each job runs it again and reports the error as its failure
-        pass
-
+from ..pool import JobCrashed, JobTimedOut, ProcessPool, init_worker
 
 class LocalExecutor(ProcessPool):
     """The report's local pool (:class:`brdfkit.pool.ProcessPool`): each worker sets
@@ -41,7 +29,7 @@ class LocalExecutor(ProcessPool):
     name = "local"
 
     def __init__(self, variant, workers=None, plugins=(), job_timeout=None):
-        super().__init__(_init_worker, (variant, list(plugins), os.getpid()), workers,
+        super().__init__(init_worker, (variant, list(plugins), os.getpid()), workers,
                          job_timeout)
 
 

@@ -32,6 +32,7 @@ import traceback
 
 from .. import __version__
 from ..io import MANIFEST, make_public_dir, verify_manifest, warn, write_manifest
+from ..plugins import ensure_variant
 
 KINDS = ("check", "profile", "reference", "render", "part", "study")
 
@@ -247,18 +248,6 @@ def _discard(folder):
     (:func:`.folder.remove_job_folder`)."""
     from .folder import remove_job_folder
     remove_job_folder(folder)
-
-
-def ensure_variant(variant, plugins=()):
-    """Set ``variant`` unless it is set, then run the user's plugin files (records of
-    :func:`brdfkit.plugins.plugin_record`) not yet run in this process and variant."""
-    import mitsuba as mi
-
-    from .. import set_variant
-    from ..plugins import ensure_imported
-    if mi.variant() != variant:
-        set_variant(variant)
-    ensure_imported(plugins, param="plugins")
 
 
 def run_job(job, out):

@@ -20,6 +20,7 @@ import time
 
 from ..io import MANIFEST, check_output_dir, warn
 from . import jobs as _jobs
+from ..plugins import ensure_variant
 from ..pool import JobCrashed, JobTimedOut
 from .executors import check_executor, make_executor
 from .folder import check_folder, remove_job_folder, write_mark, written_figures
@@ -197,7 +198,7 @@ def run_report(spec, out=None, executor="local", scheduler=None, workers=None, p
     if executor == "local":
         # The workers run here: a variant that cannot start here (no GPU for cuda_*, no
         # libLLVM) is an EnvironmentProblem now, not a failure of every job.
-        _jobs.ensure_variant(spec["variant"])
+        ensure_variant(spec["variant"])
     out = check_output_dir(out or default_out(spec))
     check_folder(out, force)
     with FolderLock(out, wait=wait):

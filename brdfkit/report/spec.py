@@ -230,7 +230,7 @@ def _probe(spec, study_materials=()):
     from ..materials import check_bsdf_type
     from ..plugins import ensure_imported
     from ..studies.base import require_lobe
-    from .jobs import ensure_variant
+    from ..plugins import ensure_variant
     named = [("materials", m, False) for m in spec["materials"]]
     named += [("render.reference", spec["render"]["reference"], False)]
     named += [("references", m, False) for m in spec.get("references", {}).values()]
