@@ -20,6 +20,7 @@ import xml.etree.ElementTree as ET
 
 from . import models as _models
 from .errors import ParameterError
+from .models.base import RGB_VARIANTS_KEY
 
 #: The key of a :class:`Material` spec holding a ``<bsdf>`` element as XML text.
 XML_KEY = "bsdf_xml"
@@ -58,7 +59,7 @@ class Material:
             loader, arg = mi.load_string, ET.tostring(el, encoding="unicode")
         else:
             check_bsdf_type(self.spec.get("type"), self.name, self.plugin_name)
-            loader, arg = mi.load_dict, self.spec
+            loader, arg = mi.load_dict, for_variant(self.spec)
         try:
             obj = loader(arg)
         except Exception as exc:        # Mitsuba wraps plugin errors in RuntimeError
@@ -94,6 +95,30 @@ class Material:
 
     def __repr__(self):
         return f"Material({self.name!r}, {self.spec!r})"
+
+
+def for_variant(spec, variant=None):
+    """The spec as the variant ``variant`` (default: the current one, else an RGB
+    one) loads it: :data:`RGB_VARIANTS_KEY` applied in RGB variants, dropped in
+    spectral ones.
+
+    >>> s = {"type": "phong", "exponent": 5, "rgb_variants": {"exponent": 6}}
+    >>> for_variant(s, "llvm_ad_rgb")["exponent"], for_variant(s, "llvm_ad_spectral")
+    (6, {'type': 'phong', 'exponent': 5})
+    """
+    if not isinstance(spec, dict) or RGB_VARIANTS_KEY not in spec:
+        return spec
+    if variant is None:
+        import mitsuba as mi
+        variant = mi.variant() or "llvm_ad_rgb"
+    out = {k: v for k, v in spec.items() if k != RGB_VARIANTS_KEY}
+    if "spectral" not in variant:
+        for key, value in spec[RGB_VARIANTS_KEY].items():
+            if value is None:
+                out.pop(key, None)
+            else:
+                out[key] = value
+    return out
 
 
 def spec_key(spec):

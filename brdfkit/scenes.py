@@ -22,6 +22,7 @@ import xml.etree.ElementTree as ET
 from importlib import resources
 
 from .errors import ParameterError
+from .materials import for_variant
 from .mitsuba_xml import bsdf_element
 
 MATERIAL_ID = "material"
@@ -148,7 +149,7 @@ def material_element(material):
                                  "an XML file whose root (or first child) is a <bsdf>")
         el.set("id", MATERIAL_ID)
         return el
-    return bsdf_element(material.spec, id=MATERIAL_ID)
+    return bsdf_element(for_variant(material.spec), id=MATERIAL_ID)
 
 
 def scene_xml(scene, material=None):

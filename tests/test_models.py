@@ -22,8 +22,9 @@ def test_catalog_is_the_registry_presets_in_order():
     assert len(set(names)) == len(names)
     for model, preset in models.presets():
         assert CATALOG[preset.name][0]["type"] == model.plugin
-        for key in preset.params:
-            model.parameter(key)                  # every preset key is a declared parameter
+        for key in preset.params:               # every preset key is a declared parameter
+            for k in (preset.params[key] if key == models.RGB_VARIANTS_KEY else [key]):
+                model.parameter(k)
 
 
 def test_every_entry_is_well_formed():
@@ -111,22 +112,6 @@ def test_metal_presets_are_coloured_like_the_metal():
     assert albedo["copper-ggx-0.2"][0] > albedo["copper-ggx-0.2"][2] + 0.2
     assert np.ptp(albedo["aluminium-ggx-0.2"]) < 0.02
     assert np.ptp(albedo["ggx-0.1"]) < 1e-6
-
-
-def test_gold_f0_of_the_empirical_gold_presets_is_mitsubas():
-    """phong-gold / blinnphong-gold take ks = Au's Fresnel reflectance at normal
-    incidence: measured here from Mitsuba's smooth conductor (its sampled weight)."""
-    import drjit as dr
-    import mitsuba as mi
-    b = mi.load_dict({"type": "conductor", "material": "Au"})
-    si = dr.zeros(mi.SurfaceInteraction3f)
-    si.wi = mi.Vector3f(0, 0, 1)
-    si.sh_frame = mi.Frame3f(mi.Normal3f(0, 0, 1))
-    _, w = b.sample(mi.BSDFContext(), si, 0.5, mi.Point2f(0.5, 0.5))
-    f0 = np.array(w).ravel()
-    for name in ("phong-gold", "blinnphong-gold"):
-        ks = CATALOG[name][0]["specular_reflectance"]["value"]
-        np.testing.assert_allclose(ks, f0, rtol=1e-5)
 
 
 def test_gold_is_spectral_in_a_spectral_variant():

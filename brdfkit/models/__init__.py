@@ -25,7 +25,7 @@ import xml.etree.ElementTree as ET
 
 from ..errors import ParameterError
 from . import blinnphong, lambert, mitsuba_builtin, orennayar, phong
-from .base import FAMILIES, LOBES, FitParam, FitSpec, Model, Parameter, Preset, Sweep
+from .base import FAMILIES, LOBES, RGB_VARIANTS_KEY, FitParam, FitSpec, Model, Parameter, Preset, Sweep
 
 __all__ = ["Model", "Parameter", "Preset", "Sweep", "FitSpec", "FitParam", "FAMILIES",
            "LOBES", "register", "get", "models", "model_of", "params_of", "presets",
@@ -96,7 +96,7 @@ def params_of(material):
     children (nested plugins left out)."""
     spec = getattr(material, "spec", material)
     if not (isinstance(spec, dict) and "bsdf_xml" in spec and "type" not in spec):
-        return {k: v for k, v in spec.items() if k != "type"}
+        return {k: v for k, v in spec.items() if k not in ("type", RGB_VARIANTS_KEY)}
     out = {}
     for el in ET.fromstring(spec["bsdf_xml"]):
         name, value = el.get("name"), el.get("value")

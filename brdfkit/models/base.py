@@ -13,6 +13,10 @@ from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 FAMILIES = ("empirical", "physically based")
+#: The key of a spec dict holding what replaces its parameters in RGB variants
+#: (``None``: removed), e.g. a metal's RGB F0 where spectral variants take its
+#: spectrum (:mod:`.metals`); :func:`brdfkit.materials.for_variant` applies it.
+RGB_VARIANTS_KEY = "rgb_variants"
 LOBES = ("diffuse", "mirror-lobe", "half-vector", "microfacet")
 
 

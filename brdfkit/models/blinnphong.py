@@ -10,8 +10,8 @@ pictures", SIGGRAPH 1977.  B. Walter et al., "Microfacet models for refraction
 through rough surfaces", EGSR 2007.
 """
 
-from .base import Model, Preset, Sweep, mean, rgb
-from .phong import EXPONENT, GOLD_F0, REFLECTANCES, SAMPLING, STRATEGIES, lobe_fit
+from .base import Model, Preset, Sweep, mean
+from .phong import EXPONENT, REFLECTANCES, SAMPLING, STRATEGIES, gold_ks, lobe_fit
 
 
 def walter_exponent(alpha):
@@ -41,9 +41,8 @@ MODEL = Model(
                "Blinn-Phong, n = 160 (the half-vector match of phong-normalized's "
                "n = 40), kd 0.5, ks 0.3"),
         Preset("blinnphong-gold", {"exponent": walter_exponent(0.2),
-                                   "diffuse_reflectance": 0.0,
-                                   "specular_reflectance": rgb(*GOLD_F0)},
-               "Blinn-Phong in gold's colour: ks = Au's F0, n = 48 (Walter's match of "
+                                   "diffuse_reflectance": 0.0, **gold_ks()},
+               "Blinn-Phong in gold's colour: ks = Au's F0 (spectral), n = 48 (Walter's match of "
                "alpha 0.2)"),
     ),
     fit=lobe_fit(100.0, lambda alpha: {"exponent": walter_exponent(alpha)},

@@ -7,8 +7,9 @@ Catalog decisions, each measured with ``brdfkit check`` on Mitsuba 3.9.1:
 * the grey microfacet presets use ``material="none"`` (Fresnel = 1), so that their
   energy loss is the masking-shadowing loss alone;
 * the metal presets name Mitsuba's measured conductors (``material="Au"``, ``"Cu"``,
-  ``"Al"``): spectral data, upsampled from nothing in spectral variants and
-  integrated to RGB in RGB variants;
+  ``"Al"``): their spectra in spectral variants; in RGB variants Mitsuba's RGB eta
+  with the k whose Fresnel at normal incidence is the spectral F0 integrated to
+  linear sRGB (:mod:`.metals`: Mitsuba's own RGB conversion is 5 % off for gold);
 * Beckmann presets use Mitsuba's default sampling (``sample_visible=true``): its
   visible-normal sampler is exact, while ``eval``, ``pdf`` and the weight use
   Mitsuba's rational approximation of Smith's G1; the two disagree by at most
@@ -20,7 +21,8 @@ surfaces", EGSR 2007; E. Heitz, "Understanding the masking-shadowing function",
 JCGT 2014; Mitsuba 3, ``src/bsdfs/roughconductor.cpp``, ``roughplastic.cpp``.
 """
 
-from .base import Model, Parameter, Preset, Sweep, mean, scaled
+from . import metals
+from .base import RGB_VARIANTS_KEY, Model, Parameter, Preset, Sweep, mean, scaled
 
 ROUGHNESS = (1e-3, 3e-3, 1e-2, 0.03, 0.08, 0.2, 0.5, 1.0)
 _ALPHA = Parameter("alpha", "float", 0.1, "microfacet roughness (RMS slope)", low=0.0,
@@ -43,8 +45,10 @@ DIFFUSE = Model(
 
 def _conductor(name, distribution, alpha, material, what):
     label = {"ggx": "GGX", "beckmann": "Beckmann"}[distribution]
-    return Preset(name, {"distribution": distribution, "alpha": alpha, "material": material},
-                  f"Mitsuba roughconductor, {label}, alpha {alpha}, {what}")
+    params = {"distribution": distribution, "alpha": alpha, "material": material}
+    if material in metals.METALS:
+        params[RGB_VARIANTS_KEY] = metals.conductor_rgb(material)
+    return Preset(name, params, f"Mitsuba roughconductor, {label}, alpha {alpha}, {what}")
 
 
 ROUGHCONDUCTOR = Model(

@@ -15,13 +15,17 @@ model for physically based rendering", 1994.
 
 import math
 
-from .base import FitParam, FitSpec, Model, Parameter, Preset, Sweep, mean, rgb, scaled
+from . import metals
+from .base import RGB_VARIANTS_KEY, FitParam, FitSpec, Model, Parameter, Preset, Sweep, mean, rgb, scaled
 
 EXPONENTS = (1.0, 5.0, 30.0, 150.0, 1e3, 5e3, 3e4, 1e5)
-#: Gold's reflectance at normal incidence in linear sRGB: Mitsuba 3.9.1's
-#: ``conductor`` with ``material="Au"`` in ``llvm_ad_rgb`` (tests/test_models.py
-#: measures it again).
-GOLD_F0 = (0.966679, 0.80201, 0.324121)
+
+
+def gold_ks():
+    """ks of the gold presets: Au's F0 spectrum, its RGB in RGB variants
+    (:mod:`.metals`)."""
+    return {"specular_reflectance": metals.f0_texture("Au"),
+            RGB_VARIANTS_KEY: {"specular_reflectance": rgb(*metals.F0_RGB["Au"])}}
 
 
 def mirror_exponent(alpha):
@@ -113,9 +117,8 @@ MODEL = Model(
         Preset("phong-lighting", {"form": "lighting", **_PHONG},
                "Phong, the lecture's lighting equation, n = 40, kd 0.5, ks 0.3"),
         Preset("phong-gold", {"form": "normalized", "exponent": mirror_exponent(0.2),
-                              "diffuse_reflectance": 0.0,
-                              "specular_reflectance": rgb(*GOLD_F0)},
-               "Phong normalised in gold's colour: ks = Au's F0, n = 12 "
+                              "diffuse_reflectance": 0.0, **gold_ks()},
+               "Phong normalised in gold's colour: ks = Au's F0 (spectral), n = 12 "
                "(mirror-lobe match of alpha 0.2)"),
     ),
     fit=lobe_fit(30.0, lambda alpha: {"exponent": mirror_exponent(alpha)},
