@@ -21,6 +21,7 @@ studies = []
 [render]
 spp = 4
 res = 24
+reference = "ggx-0.1"         # every material compared with it (declared)
 reference_spp = 32
 """
 

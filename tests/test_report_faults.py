@@ -32,6 +32,7 @@ studies = []
 [render]
 spp = 4
 res = 16
+reference = "ggx-0.1"         # every material compared with it (declared)
 reference_spp = 16
 """
 

@@ -1,4 +1,5 @@
-"""Report pairs: ``[references]`` compares each material with its own reference."""
+"""Report pairs: ``[pairs]`` fits each model to each reference and compares them;
+``[references]`` compares a material with a reference declared for it."""
 
 import csv
 import json
@@ -21,11 +22,14 @@ BASE = {"materials": ["lambert", "diffuse", "phong-normalized"], "scenes": ["poi
 
 @pytest.fixture(autouse=True)
 def no_default_pairs(monkeypatch):
-    """These tests state every pair they expect: the shipped defaults' own table
-    (lambert = orennayar-0.3, ...) is left out (one test puts a table of its own in)."""
+    """These tests state every comparison they expect: the shipped defaults' tables are
+    left out, and ``[render] reference`` is ggx-0.1 (one test puts a table of its own
+    in; the ``[pairs]`` tests give their own)."""
     def defaults():
         d = SHIPPED_DEFAULTS()
         d.pop("references", None)
+        d["render"]["reference"] = "ggx-0.1"
+        d["pairs"]["models"] = []
         return d
     monkeypatch.setattr(report_spec, "_defaults", defaults)
 
@@ -89,17 +93,55 @@ def test_a_material_that_is_its_own_reference_is_not_compared():
     assert names(spec) == {"ggx-0.1": None, "lambert": "ggx-0.1"}
 
 
-def test_the_default_spec_pairs_empirical_with_physical_models(monkeypatch):
-    """The shipped table: Lambert against Oren-Nayar, Phong and Blinn-Phong against the
-    microfacet models ([render] reference), gold against gold."""
+def test_the_default_spec_fits_empirical_models_to_physical_references(monkeypatch):
+    """The shipped spec compares no preset with anything (like with like): its pairs are
+    Lambert, Phong and Blinn-Phong fitted to Oren-Nayar, grey GGX and Beckmann, and gold,
+    each rendered in every scene against the reference's converged render."""
     monkeypatch.setattr(report_spec, "_defaults", SHIPPED_DEFAULTS)
     spec = load_spec()
-    pairs = names(spec)
-    assert pairs["lambert"] == "orennayar-0.3"
-    for m in ("phong-normalized", "phong-brdf", "phong-lighting", "blinnphong-160"):
-        assert pairs[m] == "ggx-0.1"
-    assert pairs["phong-gold"] == pairs["blinnphong-gold"] == "gold-ggx-0.2"
-    assert pairs["ggx-0.1"] is pairs["gold-ggx-0.2"] is pairs["orennayar-0.3"] is None
+    assert all(v is None for v in names(spec).values())
+    assert spec["pairs"]["models"] == ["lambert", "phong", "blinnphong"]
+    refs = [m.name for m in spec["pairs"]["references"]]
+    assert refs == ["orennayar-0.3", "ggx-0.1", "beckmann-0.3", "gold-ggx-0.2"]
+    job_list = report_jobs.plan(spec)
+    fits = by_kind(job_list, "fit")
+    assert len(fits) == 12 and len(by_kind(job_list, "pair")) == 12 * len(spec["scenes"])
+    assert len(by_kind(job_list, "reference")) == 4 * len(spec["scenes"])
+    assert all(j["deps"] == [] for j in by_kind(job_list, "render"))
+
+
+@pytest.mark.parametrize("pairs, key", [
+    ({"models": ["ggx"]}, r"pairs\.models"),
+    ({"models": "phong"}, r"pairs\.models"),
+    ({"references": ["no-such-material"]}, r"pairs\.references"),
+    ({"references": "ggx-0.1"}, r"pairs\.references"),
+    ({"fit_kd": "yes"}, r"pairs\.fit_kd"),
+    ({"max_theta": 90}, r"pairs\.max_theta"),
+    ({"nope": 1}, r"pairs\.nope"),
+])
+def test_bad_pairs_name_the_key(pairs, key):
+    with pytest.raises(ParameterError, match=key):
+        spec_with(pairs={"models": ["phong"], "references": ["ggx-0.1"], **pairs})
+
+
+def test_pair_jobs_depend_on_their_reference_and_their_fit():
+    spec = spec_with(scenes=["point", "furnace"],
+                     pairs={"models": ["lambert", "phong"], "references": ["ggx-0.3"]})
+    job_list = report_jobs.plan(spec)
+    fits = {j["params"]["model"]: j["hash"] for j in by_kind(job_list, "fit")}
+    refs = {(j["params"]["material"]["name"], j["params"]["scene"]["scene"]): j["hash"]
+            for j in by_kind(job_list, "reference")}
+    pairs = by_kind(job_list, "pair")
+    assert sorted(j["label"] for j in pairs) == [
+        "lambert fitted to ggx-0.3 in furnace", "lambert fitted to ggx-0.3 in point",
+        "phong fitted to ggx-0.3 in furnace", "phong fitted to ggx-0.3 in point"]
+    for j in pairs:
+        assert j["deps"] == [refs["ggx-0.3", j["params"]["scene"]["scene"]],
+                             fits[j["params"]["model"]]]
+    # the reference a declared comparison also uses is rendered once per scene
+    spec = spec_with(pairs={"models": ["phong"], "references": ["ggx-0.1"]})
+    assert [j["label"] for j in by_kind(report_jobs.plan(spec), "reference")] == \
+        ["reference ggx-0.1 in point"]
 
 
 def test_the_user_table_adds_to_and_overrides_the_defaults(monkeypatch):
@@ -189,6 +231,9 @@ reference_spp = 16
 [references]
 "phong-normalized" = "ggx-0.1"
 "lambert" = "diffuse"           # as [render] reference (overrides the shipped pair)
+[pairs]
+models = ["lambert"]
+references = ["ggx-0.1"]
 """
 
 
@@ -220,7 +265,16 @@ def test_results_name_each_material_s_reference(pairs_run):
         assert r["status"] == "ok" and os.path.exists(os.path.join(out, r["png"]))
         assert r["spp"] == 16
     assert next(r for r in refs if r["material"] == "ggx-0.1")["reference_of"] == \
-        ["phong-normalized"]
+        ["phong-normalized", "lambert fitted to ggx-0.1"]
+    (pair,) = saved["pairs"]
+    assert (pair["name"], pair["model"], pair["reference"], pair["status"]) == \
+        ("lambert fitted to ggx-0.1", "lambert", "ggx-0.1", "ok")
+    assert pair["bsdf"]["type"] == "lambert"
+    assert pair["bsdf"]["reflectance"] == pytest.approx(pair["fit"]["params"]["reflectance"])
+    assert isinstance(pair["fit"]["converged"], bool)
+    r = pair["renders"]["point"]
+    assert r["status"] == "ok" and os.path.exists(os.path.join(out, r["difference"]))
+    assert r["metrics"]["denoised"]["delta_e2000_mean"] >= 0
     for name in ("lambert", "phong-normalized"):
         r = mats[name]["renders"]["point"]
         assert r["metrics"]["delta_e2000_mean"] >= 0
@@ -231,6 +285,7 @@ def test_results_name_each_material_s_reference(pairs_run):
     with open(os.path.join(out, "renders.csv")) as f:
         rows = {r["material"]: r for r in csv.DictReader(f)}
     assert rows["lambert"]["reference"] == "diffuse" and rows["diffuse"]["reference"] == ""
+    assert rows["lambert fitted to ggx-0.1"]["reference"] == "ggx-0.1"
 
 
 @pytest.mark.slow
@@ -242,6 +297,8 @@ def test_the_page_shows_the_pairs(pairs_run):
     assert "compared with ggx-0.1" in page
     assert 'this is the reference of: <a href="#m-lambert">lambert</a>' in page
     assert "difference to ggx-0.1" in page
+    assert 'href="#p-lambert_fitted_to_ggx-0.1"' in page
+    assert 'id="p-lambert_fitted_to_ggx-0.1"' in page and "fitted parameters" in page
     assert "could not be drawn" not in page
 
 

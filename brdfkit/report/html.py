@@ -324,9 +324,9 @@ def _renders_table(doc, m):
             diffs.append(f'<td><img src="{esc(r["difference"])}" alt="difference"></td>')
             met = r.get("metrics") or {}
             dn = met.get("denoised") if isinstance(met.get("denoised"), dict) else {}
-            clean = (f'<br><b>noise-free</b>: ΔE {num(dn.get("delta_e2000_mean"), ".2f")}, '
-                     f'relMSE {num(dn.get("relmse"))}<br>noise floor ΔE '
-                     f'{num(dn.get("delta_e2000_noise"), ".2f")}' if dn else "")
+            clean = (f'<br><b>noise-free</b>: ΔE {num(dn.get("delta_e2000_mean"), DE_FMT)}, '
+                     f'relMSE {num(dn.get("relmse"), ".2g")}<br>noise floor ΔE '
+                     f'{num(dn.get("delta_e2000_noise"), DE_FMT)}' if dn else "")
             mets.append(f'<td class="num">relMSE {num(met.get("relmse"))}<br>RMSE '
                         f'{num(met.get("rmse"))}<br>ΔE mean {num(met.get("delta_e2000_mean"), ".2f")}'
                         f'<br>ΔE p95 {num(met.get("delta_e2000_p95"), ".2f")}<br>FLIP '
@@ -441,52 +441,112 @@ def _references(doc):
             f'<tr><th>reference</th>{head}</tr>{"".join(body)}</table>')
 
 
+#: How a noise-free mean ΔE2000 is shown: to 0.1, what the noise removal is tested to
+#: (a known albedo difference within 0.05: tests/test_render.py).
+DE_FMT = ".1f"
+
+
+def _de_cell(r):
+    """A pairs-table cell: the render's noise-free mean ΔE2000, ``*`` where it lies
+    below the noise floor (raw value and floor in its title)."""
+    if not isinstance(r, dict):
+        return f'<td class="num">{num(None)}</td>'
+    if r.get("status") != "ok":
+        return f'<td class="error">{esc(r.get("status"))}</td>'
+    met = r.get("metrics") or {}
+    dn = met.get("denoised")
+    if not isinstance(dn, dict):
+        return f'<td class="num">{num(met.get("delta_e2000_mean"), DE_FMT)}</td>'
+    de, floor = dn.get("delta_e2000_mean"), dn.get("delta_e2000_noise")
+    low = all(isinstance(x, (int, float)) and not isinstance(x, bool)
+              for x in (de, floor)) and de < floor
+    return (f'<td class="num{" withinnoise" if low else ""}" title="raw '
+            f'{num(met.get("delta_e2000_mean"), DE_FMT)}, noise floor {num(floor, DE_FMT)}">'
+            f'{num(de, DE_FMT)}{"*" if low else ""}</td>')
+
+
+def fitted_params(fit):
+    """The fitted parameters of a pair, in words: each value to 3 significant digits,
+    the tint where there is one, and what is wrong with the fit if anything is."""
+    if not isinstance(fit, dict):
+        return num(None)
+    params = fit.get("params") or {}
+    short = {"exponent": "n", "specular_reflectance": "ks", "diffuse_reflectance": "kd",
+             "reflectance": "R"}
+    text = ", ".join(f"{short.get(k, k)} {num(v)}" for k, v in params.items())
+    tint = fit.get("tint")
+    if isinstance(tint, list) and len(tint) == 3 and len({round(float(t), 3)
+                                                          for t in tint}) > 1:
+        text += " × tint (" + ", ".join(num(t, ".3f") for t in tint) + ")"
+    notes = []
+    if fit.get("at_bound"):
+        notes.append(f"at its bound: {esc(', '.join(map(str, fit['at_bound'])))}")
+    if fit.get("converged") is False:
+        notes.append(f"not converged: {esc(fit.get('not_converged_reason'))}")
+    return text + (f'<br><span class="warn">{"; ".join(notes)}</span>' if notes else "")
+
+
+def _pair_slug(doc, name):
+    return "p-" + folder_name(str(name))
+
+
 def _pairs(doc):
-    """A compact table: material | reference | mean ΔE2000 per scene."""
-    mats = [m for m in doc.get("materials", []) if isinstance(m, dict) and
-            _reference_name(doc, m)]
-    if not mats:
+    """The pairs table: each fitted pair (``[pairs]``) and each declared comparison
+    (``[references]``), with the noise-free mean ΔE2000 per scene."""
+    fitted = [p for p in doc.get("pairs") or [] if isinstance(p, dict)]
+    declared = [m for m in doc.get("materials", []) if isinstance(m, dict) and
+                _reference_name(doc, m)]
+    if not fitted and not declared:
         return ""
     scenes = [str(s) for s in (doc.get("spec") or {}).get("scenes") or []]
-    for m in mats:
+    for m in fitted + declared:
         scenes += [s for s in (m.get("renders") or {}) if s not in scenes]
     rows = []
-    for m in mats:
-        cells = []
-        for s in scenes:
-            r = (m.get("renders") or {}).get(s)
-            if not isinstance(r, dict):
-                cells.append(f'<td class="num">{num(None)}</td>')
-            elif r.get("status") != "ok":
-                cells.append(f'<td class="error">{esc(r.get("status"))}</td>')
-            else:
-                met = r.get("metrics") or {}
-                dn = met.get("denoised")
-                if isinstance(dn, dict):    # noise-free; marked where below the noise floor
-                    de, floor = dn.get("delta_e2000_mean"), dn.get("delta_e2000_noise")
-                    low = all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                              for x in (de, floor)) and de < floor
-                    cells.append(f'<td class="num{" withinnoise" if low else ""}" title="raw '
-                                 f'{num(met.get("delta_e2000_mean"), ".2f")}, noise floor '
-                                 f'{num(floor, ".2f")}">{num(de, ".2f")}{"*" if low else ""}'
-                                 '</td>')
-                else:
-                    cells.append(f'<td class="num">{num(met.get("delta_e2000_mean"), ".2f")}'
-                                 '</td>')
+    for p in fitted:
+        if p.get("status") != "ok":
+            cells = f'<td class="error" colspan="{len(scenes) + 1}">fit {esc(p.get("status"))}'
+            cells += f': {esc(p.get("error") or "")}</td>'
+        else:
+            cells = f'<td>{fitted_params(p.get("fit"))}</td>' + "".join(
+                _de_cell((p.get("renders") or {}).get(s)) for s in scenes)
+        rows.append(f'<tr><th><a href="#{esc(_pair_slug(doc, p.get("name")))}">'
+                    f'{esc(p.get("model"))}</a></th><td>{_link(doc, p.get("reference"))}</td>'
+                    f'{cells}</tr>')
+    for m in declared:
         rows.append(f"<tr><th>{_link(doc, m.get('name'))}</th>"
-                    f"<td>{_link(doc, _reference_name(doc, m))}</td>{''.join(cells)}</tr>")
+                    f"<td>{_link(doc, _reference_name(doc, m))}</td><td>declared in "
+                    "<code>[references]</code> (not fitted)</td>" +
+                    "".join(_de_cell((m.get("renders") or {}).get(s)) for s in scenes) +
+                    "</tr>")
     head = "".join(f"<th>{esc(s)}</th>" for s in scenes)
-    return ('<h2 id="pairs">Pairs: each material against its reference</h2>'
-            '<p class="note">Mean CIEDE2000 colour difference (ΔE2000) of each material\'s '
-            'render to its reference\'s converged render over the pixels where the '
-            'material is seen (not the background both share), with the noise of both '
-            'renders removed, per scene; <code>*</code>: below the noise floor (what two '
-            'renders of one BSDF at these sample counts differ by), not a difference the '
-            'renders resolve (spec '
-            '<code>[references]</code>, else <code>[render] reference</code>); 0 is '
-            'identical, larger is further apart.</p>'
-            f'<table><tr><th>material</th><th>reference</th>{head}</tr>{"".join(rows)}'
-            '</table>')
+    return ('<h2 id="pairs">Pairs: each empirical model fitted to each reference</h2>'
+            '<p class="note">Each model is fitted to the reference in BRDF space (its '
+            'parameters minimise the cos-weighted L2 distance of f cos θo over incidences '
+            'up to <code>[pairs] max_theta</code>; ks and kd share an energy budget), then '
+            'rendered and compared with the reference\'s converged render. Values: mean '
+            'CIEDE2000 colour difference (ΔE2000) over the pixels where the material is '
+            'seen (not the background both share), with the noise of both renders removed, '
+            'to 0.1 (what the noise removal is tested to); <code>*</code>: below the noise '
+            'floor (what two renders of one BSDF at these sample counts differ by), not a '
+            'difference the renders resolve. 0 is identical; 2 is about what a careful '
+            'observer notices side by side.</p>'
+            f'<table><tr><th>model</th><th>reference</th><th>fitted parameters</th>{head}'
+            f'</tr>{"".join(rows)}</table>')
+
+
+def _pair_sections(doc):
+    """Each fitted pair's renders and difference maps."""
+    out = []
+    for p in doc.get("pairs") or []:
+        if not isinstance(p, dict) or not p.get("renders"):
+            continue
+        bsdf = esc(json.dumps(p.get("bsdf"), default=str))
+        out.append(f'<h3 id="{esc(_pair_slug(doc, p.get("name")))}">{esc(p.get("name"))}'
+                   f'</h3><p>{fitted_params(p.get("fit"))}<br><code>{bsdf}</code></p>' +
+                   _guard("renders of " + str(p.get("name")), lambda p=p: _renders_table(doc, p)))
+    if not out:
+        return ""
+    return '<h2 id="pair-renders">Fitted pairs: renders and differences</h2>' + "".join(out)
 
 
 def _studies(doc, out):
@@ -564,7 +624,8 @@ def write_html(out):
             summary=_guard("summary", lambda: _summary_table(doc, slugs)),
             failures=_guard("errors", lambda: _failures(doc)),
             materials=_guard("pairs", lambda: _pairs(doc)) +
-            _guard("references", lambda: _references(doc)) + sections,
+            _guard("references", lambda: _references(doc)) +
+            _guard("fitted pairs", lambda: _pair_sections(doc)) + sections,
             studies=_guard("studies", lambda: _studies(doc, out)),
             environment=_guard("environment", lambda: _environment(doc)))
     page = fig.fill(page, fig.draw())

@@ -2,7 +2,7 @@
 
 A job is a plain dict (so that it pickles to any executor)::
 
-    {"kind": "check" | "profile" | "reference" | "render" | "part" | "study",
+    {"kind": "check" | "profile" | "reference" | "render" | "fit" | "pair" | "part" | "study",
      "label": "energy of lambert (seed 0)", "params": {...}, "deps": [hash, ...],
      "hash": sha256 of kind, params, the dependencies' hashes and brdfkit's version}
 
@@ -34,7 +34,7 @@ from .. import __version__
 from ..io import MANIFEST, make_public_dir, verify_manifest, warn, write_manifest
 from ..plugins import ensure_variant
 
-KINDS = ("check", "profile", "reference", "render", "part", "study")
+KINDS = ("check", "profile", "reference", "render", "fit", "pair", "part", "study")
 
 
 def job_hash(kind, params, deps=()):
@@ -148,6 +148,7 @@ def plan(spec):
                              {"variant": variant, "material": _material_params(m, scene),
                               "scene": _scene_params(scene), "spp": r["spp"],
                               "res": r["res"], "seed": seeds[0]}, deps))
+    jobs += _pair_jobs(spec, job_, refs)
     studies = spec["studies"]
     if not isinstance(studies, dict):          # a list of names: the default settings
         studies = {s: {} for s in studies}
@@ -172,6 +173,37 @@ def plan(spec):
                 jobs.append(job)
                 deps.append(job["hash"])
         jobs.append(job_("study", f"study {study}", params, deps))
+    return jobs
+
+
+def _pair_jobs(spec, job_, refs):
+    """``[pairs]``: per model and reference a ``fit`` job, and per scene a ``pair`` job
+    that renders the fitted material and compares it with the reference's converged
+    render (``refs``: (BSDF key, scene) -> reference job hash, extended here)."""
+    from ..studies.fit_brdf import fitted_name
+    p, r, variant, seed = spec["pairs"], spec["render"], spec["variant"], spec["seeds"][0]
+    jobs = []
+    for ref in p["references"] if p["models"] else ():
+        for scene in spec["scenes"]:
+            if (ref.key, scene) not in refs:
+                job = job_("reference", f"reference {ref.name} in {scene}",
+                           {"variant": variant, "material": _material_params(ref, scene),
+                            "scene": _scene_params(scene), "spp": r["reference_spp"],
+                            "res": r["res"], "seed": seed})
+                refs[ref.key, scene] = job["hash"]
+                jobs.append(job)
+        for model in p["models"]:
+            name = fitted_name(model, ref.name)
+            fit = job_("fit", f"fit of {name}", {
+                "variant": variant, "model": model, "reference": _material_params(ref),
+                "fit_kd": p["fit_kd"], "max_theta": p["max_theta"], "seed": seed})
+            jobs.append(fit)
+            for scene in spec["scenes"]:
+                jobs.append(job_("pair", f"{name} in {scene}", {
+                    "variant": variant, "name": name, "model": model,
+                    "reference": ref.name, "scene": _scene_params(scene),
+                    "spp": r["spp"], "res": r["res"], "seed": seed},
+                    [refs[ref.key, scene], fit["hash"]]))
     return jobs
 
 
@@ -340,13 +372,20 @@ def _run_reference(job, tmp, out):
 
 
 def _run_render(job, tmp, out):
+    p = job["params"]
+    return _render_and_compare(job, tmp, out, _material(p["material"]))
+
+
+def _render_and_compare(job, tmp, out, material):
+    """Render ``material`` in the job's scene; with a dependency (the reference job,
+    first), compare it with that converged render, noise removed."""
     from ..comparison import compare_to_reference
     from ..render import read_exr, render
     p = job["params"]
-    res = render(p["scene"]["path"], _material(p["material"]), spp=p["spp"], res=p["res"],
+    res = render(p["scene"]["path"], material, spp=p["spp"], res=p["res"],
                  seed=p["seed"], progress=False, noise=bool(job["deps"]))
     files = _write_images(res, tmp)
-    data = {**res.record(), "material": p["material"]["name"], "scene": p["scene"]["scene"],
+    data = {**res.record(), "material": material.name, "scene": p["scene"]["scene"],
             "metrics": None}
     if job["deps"]:
         folder = os.path.join(out, "jobs", job["deps"][0])
@@ -355,11 +394,28 @@ def _run_render(job, tmp, out):
                      if os.path.isfile(os.path.join(folder, f"{k}.exr")) else None
                      for k in ("variance", "noise")]
         data["metrics"] = compare_to_reference(
-            res.image, ref, f"{p['material']['name']} vs {_reference_name(out, job)}", tmp,
+            res.image, ref, f"{material.name} vs {_reference_name(out, job)}", tmp,
             mask=res.mask, legend=False,          # the page gives one legend for all
             noise=(res.variance, ref_noise[0], res.noise, ref_noise[1]))
         files["difference"] = "difference.png"
     return data, files
+
+
+def _run_fit(job, tmp, out):
+    from ..studies.fit_brdf import fit_one
+    p = job["params"]
+    rec = fit_one(_material(p["reference"]), max_theta=p["max_theta"], fit_kd=p["fit_kd"],
+                  seed=p["seed"], model=p["model"])
+    return rec, {}
+
+
+def _run_pair(job, tmp, out):
+    """Render the fitted material of the ``fit`` job (second dependency)."""
+    from ..materials import Material
+    with open(result_path(out, job["deps"][1]), encoding="utf-8") as f:
+        fit = json.load(f)["data"]
+    return _render_and_compare(job, tmp, out,
+                               Material(job["params"]["name"], fit["fitted_bsdf"]))
 
 
 def _reference_name(out, job):
@@ -394,4 +450,5 @@ def _run_study(job, tmp, out):
 
 
 RUNNERS = {"check": _run_check, "profile": _run_profile, "reference": _run_reference,
-           "render": _run_render, "part": _run_part, "study": _run_study}
+           "render": _run_render, "fit": _run_fit, "pair": _run_pair, "part": _run_part,
+           "study": _run_study}

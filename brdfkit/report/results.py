@@ -22,6 +22,7 @@ import subprocess
 
 from ..io import atomic_write_json, atomic_write_text
 from ..materials import spec_key
+from ..studies.fit_brdf import fitted_name
 from .spec import reference_of
 
 VOLATILE = {"seconds", "compile_seconds", "samples_per_second", "run"}
@@ -69,6 +70,9 @@ def _spec_json(spec):
     out["render"] = r
     out["references"] = {name: None if ref is None else {"name": ref.name, "bsdf": ref.spec}
                          for name, ref in (spec.get("references") or {}).items()}
+    if "pairs" in spec:
+        out["pairs"] = {**spec["pairs"], "references": [
+            {"name": m.name, "bsdf": m.spec} for m in spec["pairs"]["references"]]}
     return out
 
 
@@ -166,6 +170,10 @@ def assemble(spec, job_list, results):
         ref = reference_of(spec, m)
         if ref is not None:
             compared.setdefault(ref.key, []).append(m.name)
+    pairs_spec = spec.get("pairs") or {}
+    for ref in pairs_spec.get("references", []) if pairs_spec.get("models") else ():
+        compared.setdefault(ref.key, []).extend(fitted_name(model, ref.name)
+                                                for model in pairs_spec["models"])
     references = []
     for job, res in by_kind.get("reference", []):
         mp = job["params"]["material"]
@@ -179,14 +187,8 @@ def assemble(spec, job_list, results):
     for job, res in by_kind.get("render", []):
         p = job["params"]
         scene = p["scene"]["scene"]
-        if res is None or res["status"] != "ok":
-            materials[p["material"]["name"]]["renders"][scene] = {
-                "status": "not run" if res is None else "failed",
-                "error": None if res is None else res["error"]}
-        else:
-            materials[p["material"]["name"]]["renders"][scene] = {
-                "status": "ok", **res["files"], **{k: v for k, v in res["data"].items()
-                                                   if k not in ("material", "scene")}}
+        materials[p["material"]["name"]]["renders"][scene] = _render_record(res)
+    pairs = _fitted_pairs(by_kind)
     studies, study_failures = {}, []
     for job, res in by_kind.get("study", []):
         name = job["params"]["study"]
@@ -209,9 +211,50 @@ def assemble(spec, job_list, results):
     doc = {"name": spec["name"], "spec": _spec_json(spec), "spec_text": spec["text"],
            "environment": environment(spec), "summary": summary, "counts": counts,
            "materials": list(materials.values()), "references": references,
+           "pairs": pairs,
            "studies": studies, "study_failures": study_failures, "failures": failures}
     doc["outcome"] = outcome(doc)
     return doc
+
+
+def _render_record(res):
+    """A render's record in ``renders`` (its files and data, or why there is none)."""
+    if res is None or res["status"] != "ok":
+        return {"status": "not run" if res is None else "failed",
+                "error": None if res is None else res["error"]}
+    return {"status": "ok", **res["files"], **{k: v for k, v in res["data"].items()
+                                               if k not in ("material", "scene")}}
+
+
+#: What a fitted pair keeps of its fit record.
+FIT_KEYS = ("params", "tint", "converged", "not_converged_reason", "at_bound", "error",
+            "iterations", "max_theta")
+
+
+def _fitted_pairs(by_kind):
+    """``[pairs]``: one record per model and reference, in plan order: ``name``,
+    ``model``, ``reference``, ``bsdf`` (the fitted material), ``fit`` (its parameters,
+    convergence, bounds) and ``renders`` per scene, compared with the reference."""
+    fits = {job["hash"]: res for job, res in by_kind.get("fit", [])}
+    out = {}
+    for job, res in by_kind.get("fit", []):
+        p = job["params"]
+        name = job["label"][len("fit of "):]
+        rec = {"name": name, "model": p["model"], "reference": p["reference"]["name"],
+               "bsdf": None, "fit": None, "renders": {}, "status": "not run"}
+        if res is not None:
+            rec["status"] = res["status"]
+            if res["status"] == "ok":
+                rec["bsdf"] = res["data"].get("fitted_bsdf")
+                rec["fit"] = {k: res["data"].get(k) for k in FIT_KEYS}
+            else:
+                rec["error"] = res["error"]
+        out[job["hash"]] = rec
+    for job, res in by_kind.get("pair", []):
+        rec = out.get(job["deps"][1])
+        if rec is not None and job["deps"][1] in fits:
+            rec["renders"][job["params"]["scene"]["scene"]] = _render_record(res)
+    return list(out.values())
 
 
 def _csv(rows, header):
@@ -240,7 +283,7 @@ def write_csvs(doc, out):
     #: metrics["denoised"] key -> CSV column
     clean = {"relmse": "relmse_noise_free", "delta_e2000_mean": "delta_e2000_mean_noise_free",
              "delta_e2000_noise": "delta_e2000_noise"}
-    for m in doc["materials"]:
+    for m in doc["materials"] + doc["pairs"]:
         for scene, r in m["renders"].items():
             if r["status"] == "ok":
                 met = r.get("metrics") or {}

@@ -48,7 +48,7 @@ def _failed(job, error, traceback=""):
 #: Submission order by kind (stable within a kind): the long study jobs first, then the
 #: references the renders wait for, so that the pool is not left with one long job at
 #: the end (longest-processing-time-first scheduling, by kind).
-SUBMIT_ORDER = ("part", "study", "reference", "check", "profile", "render")
+SUBMIT_ORDER = ("part", "study", "reference", "fit", "check", "profile", "render", "pair")
 
 
 def execute(job_list, out, executor, progress=True, interrupt_after=None, warn_=warn):

@@ -22,6 +22,11 @@ Keys (all optional but ``materials``; defaults from the shipped ``default.toml``
     "lambert" = "orennayar-0.3"
     "phong-normalized" = "ggx-0.1"
     "sharp" = ""                       # no comparison
+    [pairs]                            # each model fitted to each reference, compared
+    models = ["lambert", "phong", "blinnphong"]
+    references = ["orennayar-0.3", "ggx-0.1"]
+    fit_kd = true                      # fit the diffuse term too (Phong, Blinn-Phong)
+    max_theta = 60.0                   # incidences fitted: 0 to max_theta degrees
     [tolerances]
     significance = 0.01
 
@@ -97,7 +102,18 @@ building the study's configuration against the spec's materials): a bad value is
 spec error naming ``studies.NAME.key``.  A study's settings go into its job's hash:
 a changed setting recomputes the study.
 
-``[references]`` pairs materials: it maps a material name (one of the spec's) to
+``[pairs]`` is how a report compares like with like: each of ``models`` (empirical
+models with a fit description in the registry) is fitted in BRDF space
+(:func:`brdfkit.studies.fit_brdf.fit_one`: cos-weighted L2 of f cos(theta_o) over
+incidences 0 to ``max_theta``; ``fit_kd`` frees the diffuse term) to each of
+``references``, and the fitted material, named ``"MODEL fitted to REFERENCE"``, is
+rendered in every scene and compared with the reference's converged render.  Its
+fitted parameters, and whether the fit converged or stopped at a bound, go with it.
+``models = []`` makes no pairs; a spec without a ``[pairs]`` table has none (the
+shipped table is the default report's); one that gives some of its keys takes the
+rest from the shipped table.
+
+``[references]`` declares comparisons of the spec's own materials: it maps a material name (one of the spec's) to
 the material its renders are compared with (difference image and metrics against
 that material's converged render, ``reference_spp``), written like any material;
 a value that is one of the spec's material names is that material.  ``""`` means
@@ -123,6 +139,7 @@ from ..errors import EnvironmentProblem, ParameterError
 from ..materials import resolve
 from ..plugins import plugin_record
 from ..render import MAX_SPP, RES_RANGE
+from ..studies.base import as_material
 from ..variant import SUPPORTED_VARIANTS
 
 #: Variants a report runs in: its checks need a JIT (vectorised) variant.
@@ -133,7 +150,8 @@ DEFAULT_SPEC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__fi
 #: The longest job timeout a spec or --job-timeout may set: a week.
 MAX_JOB_TIMEOUT = 7 * 24 * 3600
 KNOWN = {"name", "variant", "plugins", "seeds", "job_timeout", "materials", "scenes", "checks",
-         "studies", "render", "tolerances", "expected_failures", "references"}
+         "studies", "render", "tolerances", "expected_failures", "references", "pairs"}
+
 
 
 def _defaults():
@@ -180,7 +198,9 @@ def check_spec(user, text="", default_name="report", base_dir=None, extra_plugin
                 "studies"):
         if key in user:
             spec[key] = user[key]
-    for table in ("render", "tolerances"):
+    if "pairs" not in user:                # the shipped pairs are the default report's
+        spec["pairs"]["models"] = []
+    for table in ("render", "tolerances", "pairs"):
         extra = user.get(table, {})
         if not isinstance(extra, dict):
             raise ParameterError(table, extra, "a TOML table")
@@ -195,9 +215,12 @@ def check_spec(user, text="", default_name="report", base_dir=None, extra_plugin
 
 
 def _material(entry, base_dir=None):
+    if isinstance(entry, dict) and "fit" in entry:
+        return as_material(entry, "materials entry", base_dir)
     if isinstance(entry, dict):
         if set(entry) != {"name", "bsdf"}:
-            raise ParameterError("materials entry", entry, 'a table {name = "...", bsdf = {...}}')
+            raise ParameterError("materials entry", entry, 'a table {name = "...", bsdf = '
+                                 '{...}} or {fit = "model", to = "material"}')
         m = resolve(entry["bsdf"], base_dir)
         m.name = str(entry["name"])
         return m
@@ -234,6 +257,7 @@ def _probe(spec, study_materials=()):
     named = [("materials", m, False) for m in spec["materials"]]
     named += [("render.reference", spec["render"]["reference"], False)]
     named += [("references", m, False) for m in spec.get("references", {}).values()]
+    named += [("pairs.references", m, True) for m in spec["pairs"]["references"]]
     named = [(key, m, lobed) for key, m, lobed in named + list(study_materials)
              if m is not None]
     try:
@@ -386,6 +410,40 @@ def _references(spec, default, base_dir=None):
     spec["references"] = out
 
 
+def _pairs(spec, base_dir=None):
+    """Check ``[pairs]``: ``models`` (registered models with a fit description),
+    ``references`` (materials, written as in ``materials``; one with the BSDF of a spec
+    material is that material), ``fit_kd`` (a boolean) and ``max_theta`` (degrees in
+    (0, 89]).  ``spec["pairs"]["references"]`` becomes a list of Materials."""
+    from .. import models
+    p = spec["pairs"]
+    fittable = [m.name for m in models.fittable()]
+    if not isinstance(p["models"], list) or any(m not in fittable for m in p["models"]):
+        raise ParameterError("pairs.models", p["models"], "a list of models with a fit "
+                             "description: " + ", ".join(fittable))
+    if not isinstance(p["references"], list):
+        raise ParameterError("pairs.references", p["references"], "a list of materials")
+    own = {m.key: m for m in spec["materials"]}
+    refs = []
+    for entry in p["references"]:
+        try:
+            m = (_material(entry, base_dir) if not (isinstance(entry, str) and entry in
+                                                   {x.name for x in spec["materials"]})
+                 else next(x for x in spec["materials"] if x.name == entry))
+        except ParameterError as exc:
+            raise ParameterError("pairs.references", entry, exc.allowed) from None
+        refs.append(own.get(m.key, m))
+    check_distinct_names(refs, "pairs.references")
+    p["references"] = refs
+    p["models"] = list(dict.fromkeys(p["models"]))
+    if not isinstance(p["fit_kd"], bool):
+        raise ParameterError("pairs.fit_kd", p["fit_kd"], "true or false")
+    t = p["max_theta"]
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t <= 89:
+        raise ParameterError("pairs.max_theta", t, "degrees in (0, 89]")
+    p["max_theta"] = float(t)
+
+
 def reference_of(spec, material):
     """The Material that ``material``'s renders are compared with, or None (none, or
     the material is its own reference)."""
@@ -431,6 +489,7 @@ def _validate(spec, base_dir=None, extra_plugins=(), default_xfail=None, default
     r["reference"] = (own[ref] if isinstance(ref, str) and ref in own else
                       _material(ref, base_dir)) if ref else None
     _references(spec, default_refs or {}, base_dir)
+    _pairs(spec, base_dir)
     sig = spec["tolerances"]["significance"]
     if not isinstance(sig, (int, float)) or not 0 < sig < 1:
         raise ParameterError("tolerances.significance", sig, "a probability in (0, 1)")

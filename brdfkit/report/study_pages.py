@@ -6,7 +6,7 @@ report folder.  The studies (:mod:`brdfkit.studies`) compute; the report owns ev
 page, so no study imports :mod:`brdfkit.report`.
 """
 
-from .html import esc, figures_html, num
+from .html import DE_FMT, esc, figures_html, num
 
 
 def _conv_figures(files):
@@ -41,7 +41,7 @@ def _conv_group_line(data, g):
             when = f"{esc(ref)} is the better buy after t* = {num(t, '.3g')} s{bound}"
         parts.append(f"<li><b>{esc(s['material'])}</b> / {esc(s['strategy'])}: floor relMSE "
                      f"{num(b['relmse'])} ± {num(b['relmse_stderr'], '.1g')}, ΔE2000 "
-                     f"{num(b['delta_e_mean'], '.2f')}; {when}</li>")
+                     f"{num(b['delta_e_mean'], DE_FMT)}; {when}</li>")
     return (f"<p>Against <b>{esc(ref)}</b> (exact, {esc(g.get('exact_strategy') or '?')}):"
             f"</p><ul>{''.join(parts)}</ul>") if parts else ""
 
@@ -69,7 +69,7 @@ def convergence(data, out):
                  (t is None or t_max > t) else "")
             acc = (f"<td>{esc(s['reference'])}</td><td class='num'>{num(b.get('relmse'))} ± "
                    f"{num(b.get('relmse_stderr'), '.1g')}</td><td class='num'>"
-                   f"{num(b.get('delta_e_mean'), '.2f')}</td><td class='num'>{tv_cell}</td>"
+                   f"{num(b.get('delta_e_mean'), DE_FMT)}</td><td class='num'>{tv_cell}</td>"
                    f"<td class='num'>{cross}</td>")
         else:
             acc = "<td></td><td></td><td></td><td></td><td></td>"
@@ -104,19 +104,48 @@ def convergence(data, out):
             f"{''.join(rows)}</table>")
 
 
+def stability_counts(points):
+    """``{(model, variant): {state: count}}`` over the study's points, in their order."""
+    out = {}
+    for p in points:
+        key = (str(p.get("model")), str(p.get("variant")))
+        cell = out.setdefault(key, {})
+        cell[p.get("state")] = cell.get(p.get("state"), 0) + 1
+    return out
+
+
 def stability(data, out):
+    """Per model and variant the count of grid points in each state (the answer at a
+    glance), the maps, and every point that is not ok in a folded table."""
+    from ..studies.stability import STATES
     figs = figures_html(data.get("files"))
-    bad = [p for p in data["points"] if p["state"] != "ok"]
-    rows = "".join(f"<tr><td>{esc(p['model'])}</td><td>{esc(p['variant'])}</td>"
-                   f"<td>{esc(p['parameter'])} = {p['value']:g}</td><td>{p['theta_deg']:g}°</td>"
-                   f"<td class='FAIL'>{esc(p['state'])}</td></tr>" for p in bad)
+    points = data.get("points") or []
+    counts = stability_counts(points)
+    states = list(STATES) + sorted({st for c in counts.values() for st in c} - set(STATES),
+                                   key=str)
+    head = "".join(f"<th>{esc(st)}</th>" for st in states)
+    rows = []
+    for (model, variant), c in counts.items():
+        cells = "".join(f'<td class="num{" FAIL" if c.get(st) and st != "ok" else ""}">'
+                        f'{c.get(st, 0) or ""}</td>' for st in states)
+        rows.append(f"<tr><td>{esc(model)}</td><td>{esc(variant)}</td>"
+                    f'<td class="num">{sum(c.values())}</td>{cells}</tr>')
+    bad = [p for p in points if p.get("state") != "ok"]
+    detail = "".join(f"<tr><td>{esc(p['model'])}</td><td>{esc(p['variant'])}</td>"
+                     f"<td>{esc(p['parameter'])} = {num(p['value'], 'g')}</td>"
+                     f"<td>{num(p['theta_deg'], 'g')}°</td>"
+                     f"<td class='FAIL'>{esc(p['state'])}</td></tr>" for p in bad)
+    folded = (f"<details><summary>The {len(bad)} points that are not ok, one per row"
+              f"</summary><table><tr><th>model</th><th>variant</th><th>parameter</th>"
+              f"<th>θi</th><th>state</th></tr>{detail}</table></details>" if bad else "")
     return (f"<h2 id='study-stability'>Study: stability</h2><p>States: ok, variance (relative "
             f"standard error above {data['variance_limit']}), sampling (chi-square, mass, pdf "
             f"or weight test fails), bias (the Monte Carlo albedo from "
             f"{data.get('samples', 4096)} samples disagrees with the quadrature of eval by "
-            f"more than 1 %), energy (albedo above 1 by more than 1 %), non-finite.</p>{figs}"
-            f"<table><tr><th>model</th><th>variant</th><th>parameter</th><th>θi</th>"
-            f"<th>state</th></tr>{rows}</table>")
+            f"more than 1 %), energy (albedo above 1 by more than 1 %), non-finite, float32 "
+            f"(a lobe narrower than float32 resolves: not testable).</p>"
+            f"<table><tr><th>model</th><th>variant</th><th>points</th>{head}</tr>"
+            f"{''.join(rows)}</table>{figs}{folded}")
 
 
 def _fitted(f):
@@ -271,13 +300,13 @@ def _select_candidates(cell, data):
         c = _plusminus(r.get("noise_constant"), r.get("noise_constant_se"))
         rows.append(
             f"<tr><td>{esc(r['model'])}{exact}{mark}{same}</td>"
-            f"<td class='num {'pass' if ok else ''}'>{num(r['error'], '.2f')}</td>"
+            f"<td class='num {'pass' if ok else ''}'>{num(r['error'], DE_FMT)}</td>"
             f"<td class='num'>{_duration(r.get('seconds'), r.get('seconds_spread'))}</td>"
             f"<td class='num'>{per}</td><td class='num'>{c}</td>"
             f"<td><small>{esc(r.get('code_path', ''))}</small></td></tr>")
     notes = []
     if cell.get("noise_floor") is not None:
-        floor = num(cell["noise_floor"], ".2f")
+        floor = num(cell["noise_floor"], DE_FMT)
         notes.append(f"noise floor of the converged renders: ΔE {floor}")
     if cell.get("same_as_reference"):
         notes.append("dropped, the reference itself: " + esc(", ".join(cell["same_as_reference"])))
@@ -309,7 +338,7 @@ def select(data, out):
             near = min((r for r in c.get("candidates", []) if r.get("error") is not None),
                        key=lambda r: r["error"], default=None)
             closest = (f"<br><small>closest: {esc(near['model'])}, ΔE "
-                       f"{num(near['error'], '.2f')}</small>") if near else ""
+                       f"{num(near['error'], DE_FMT)}</small>") if near else ""
             return f"<td class='notrun'>none within tolerance{closest}</td>"
         exact = " (exact)" if rec.get("exact") else ""
         fast = c.get("fastest") if isinstance(c.get("fastest"), dict) else {}
@@ -319,7 +348,7 @@ def select(data, out):
                       f"{num(fast.get('speedup_over_simplest'), '.2g')}× ± "
                       f"{num(fast.get('speedup_spread'), '.1g')}</small>")
         flat = "<br><small><i>albedo only</i></small>" if c.get("albedo_only") else ""
-        return (f"<td><b>{esc(rec['model'])}</b>{exact}<br><small>ΔE {num(rec['error'], '.2f')}"
+        return (f"<td><b>{esc(rec['model'])}</b>{exact}<br><small>ΔE {num(rec['error'], DE_FMT)}"
                 f" · {_duration(rec.get('seconds'))}</small>{faster}{flat}</td>")
     head = "".join(f"<th>{esc(s)}</th>" for s in scenes)
     matrix = "".join(f"<tr><th>{esc(r)}</th>{''.join(cell_html(r, s) for s in scenes)}</tr>"

@@ -32,11 +32,18 @@ def param_name(prefix, field):
 
 def as_material(value, name="material", base_dir=None):
     """A :class:`~brdfkit.materials.Material` from a setting: a Material, a string for
-    :func:`~brdfkit.materials.resolve`, or a ``{name, bsdf}`` table (as a report spec's
-    ``materials`` entries)."""
+    :func:`~brdfkit.materials.resolve`, a ``{name, bsdf}`` table (as a report spec's
+    ``materials`` entries), or ``{fit = MODEL, to = MATERIAL}`` (optionally with
+    ``name``): the model fitted to that material in BRDF space
+    (:func:`~.fit_brdf.fitted_material`, named "MODEL fitted to MATERIAL")."""
     if isinstance(value, Material):
         return value
     try:
+        if isinstance(value, dict) and set(value) in ({"fit", "to"}, {"fit", "to", "name"}):
+            from .fit_brdf import fit_model, fitted_material
+            fit_model(value["fit"])
+            return fitted_material(value["fit"], as_material(value["to"], name, base_dir),
+                                   value.get("name"))
         if isinstance(value, dict) and set(value) == {"name", "bsdf"}:
             m = resolve(value["bsdf"], base_dir)
             m.name = str(value["name"])
@@ -46,8 +53,9 @@ def as_material(value, name="material", base_dir=None):
     except ParameterError as exc:
         raise ParameterError(name, exc.value, exc.allowed) from None
     raise ParameterError(name, value, "a material (as on the command line: a catalog name, "
-                                      "plugin name, inline JSON, FILE.xml or FILE.xml#id) or "
-                                      'a table {name = "...", bsdf = ...}')
+                                      "plugin name, inline JSON, FILE.xml or FILE.xml#id), "
+                                      'a table {name = "...", bsdf = ...} or a table '
+                                      '{fit = "model", to = "material"}')
 
 
 def material_table(material):

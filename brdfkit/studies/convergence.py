@@ -810,7 +810,7 @@ def summary(data):
         lines.append(f"{s['material'][:21]:<22}{s['strategy']:<9}{g(s['slope'], '.2f'):>6}"
                      f"{g(s['seconds_per_spp']):>10}{g(s['time_to_error']):>11}"
                      f"{(s.get('reference') or '')[:15]:>16}{g(b.get('relmse')):>9}"
-                     f"{g(b.get('delta_e_mean'), '.2f'):>6}"
+                     f"{g(b.get('delta_e_mean'), '.1f'):>6}"
                      f"{g(s.get('crossover_seconds')):>9}")
     lines.append(f"t(target): seconds to relMSE {data.get('target', cost.DEFAULT_TARGET):g}; "
                  f"floor: relMSE bias against the reference; t*: seconds after which the "

@@ -48,6 +48,37 @@ def walter_mirror_exponent(alpha):
     return models.phong.mirror_exponent(alpha)
 
 
+#: The settings of a fitted material (:func:`fitted_material`, the report's ``[pairs]``):
+#: the model's whole parameter set, over incidences 0-60 degrees.
+FITTED_DEFAULTS = {"fit_kd": True, "max_theta": 60.0, "seed": 0}
+_FITTED = {}
+
+
+def fitted_name(model, reference):
+    """The name of ``model`` fitted to the material called ``reference``.
+
+    >>> fitted_name("phong", "ggx-0.1")
+    'phong fitted to ggx-0.1'
+    """
+    return f"{model} fitted to {reference}"
+
+
+def fitted_material(model, reference, name=None, **settings):
+    """The Material of ``model`` fitted in BRDF space to the Material ``reference``
+    (:func:`fit_one` with :data:`FITTED_DEFAULTS`), named :func:`fitted_name` unless
+    ``name`` is given; computed once per process and variant.  Sets brdfkit's default
+    variant if none is set."""
+    from ..materials import Material
+    from ..variant import set_variant
+    if mi.variant() is None:
+        set_variant()
+    opts = {**FITTED_DEFAULTS, **settings}
+    key = (model, reference.key, mi.variant(), tuple(sorted(opts.items())))
+    if key not in _FITTED:
+        _FITTED[key] = fit_one(reference, model=model, **opts)["fitted_bsdf"]
+    return Material(name or fitted_name(model, reference.name), _FITTED[key])
+
+
 def fit_model(name):
     """The registered empirical model ``name`` with a fit description, or
     ParameterError naming ``--model`` and the ones there are."""
@@ -118,7 +149,12 @@ class _Layout:
             self.vars += [("s", None), ("t", None)]
             self.x0 += [0.5, 0.5]
             self.bounds += [(0.0, 1.0), (0.0, 1.0)]
-        self.names = [n for kind, n in self.vars if n] + list(self.budget or ())
+        # what each variable at its lower / upper bound means
+        self.names = [n for kind, n in self.vars if n]
+        if self.budget:
+            a, b = self.budget
+            self.names += [(f"{a} + {b} = 0", f"{a} + {b} = 1 (the energy budget)"),
+                           (f"{a} = 0", f"{b} = 0")]
 
     def point(self, values):
         """The optimiser's x for parameter ``values`` (clipped to the bounds); names
@@ -185,8 +221,11 @@ def fitted_spec(model, params, tint=None):
 
 def tint_factors(model, params, tint):
     """The per-channel factors of a fit's colour parameters: the reference's ``tint``,
-    scaled down in a channel where the budget pair (kd + ks) would exceed 1 there."""
-    totals = [sum(params.get(n, 0.0) * k for n in (model.fit.budget or ())) for k in tint]
+    scaled down in a channel where the budget pair (kd + ks; a model without one: its
+    colour parameters, Lambert's R) would exceed 1 there."""
+    budget = model.fit.budget or [p.name for p in model.fit.free
+                                  if model.parameter(p.name).kind == "color"]
+    totals = [sum(params.get(n, 0.0) * k for n in budget) for k in tint]
     return [k / t if t > 1 else k for k, t in zip(tint, totals)]
 
 
@@ -272,12 +311,17 @@ def fit_record(reference_material, model, values, tint, spec, predicted, res, re
 def at_bound(x, bounds, names, rel=1e-6):
     """The names of the parameters an optimiser left at (within ``rel`` of) one of its
     bounds: there the fit is the bound's, not the reference's (a lobe narrower than
-    the model can make, say)."""
+    the model can make, say).  A name may be a pair: what the variable means at its
+    lower and at its upper bound.
+
+    >>> at_bound([1.0, 0.0], [(0, 1), (0, 1)], ["n", ("ks = 0", "kd = 0")])
+    ['n', 'ks = 0']
+    """
     out = []
     for xi, (lo, hi), name in zip(x, bounds, names):
-        for b in (lo, hi):
+        for i, b in enumerate((lo, hi)):
             if b is not None and np.isfinite(b) and abs(xi - b) <= rel * (1 + abs(b)):
-                out.append(name)
+                out.append(name[i] if isinstance(name, tuple) else name)
                 break
     return out
 

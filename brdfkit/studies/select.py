@@ -678,7 +678,7 @@ def summary(data):
     lines = []
     if "candidates" in data and len(data["matrix"]) <= 1:
         lines.append(f"{'candidate':<28}{'mean dE2000':>12}{'s to target':>13}")
-        lines += [f"{r['model'][:27]:<28}{r['error']:>12.2f}{_seconds(r['seconds']):>13}"
+        lines += [f"{r['model'][:27]:<28}{r['error']:>12.1f}{_seconds(r['seconds']):>13}"
                   + (f"  fit not usable: {r['fit']['why']}" if (r.get("fit") or {}).get("why")
                      else "") for r in data["candidates"]]
         cell = data["matrix"][0] if data["matrix"] else {}
@@ -690,7 +690,7 @@ def summary(data):
         for c in data["matrix"]:
             rec = c["recommended"]
             fast = c.get("fastest") or {}
-            what = (f"{rec['model']} ({rec['error']:.2f}, {_seconds(rec['seconds'])} s)"
+            what = (f"{rec['model']} ({rec['error']:.1f}, {_seconds(rec['seconds'])} s)"
                     if rec else "none within the tolerance")
             if rec and fast and fast.get("model") != rec["model"]:
                 what += f"; fastest {fast['model']}"

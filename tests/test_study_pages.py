@@ -1,0 +1,33 @@
+"""The study sections of the page show the answer at a glance."""
+
+import re
+
+from brdfkit.report import study_pages
+
+
+def _points():
+    pts = []
+    for v in (1.0, 10.0, 100.0):
+        for t in (0.0, 45.0, 80.0):
+            state = "variance" if (v == 100.0 and t > 0) else "ok"
+            pts.append({"model": "phong normalized / lobe", "variant": "llvm_ad_rgb",
+                        "parameter": "exponent", "value": v, "theta_deg": t, "state": state})
+    pts.append({"model": "ggx / visible normals", "variant": "llvm_ad_rgb",
+                "parameter": "alpha", "value": 0.001, "theta_deg": 0.0, "state": "float32"})
+    return pts
+
+
+def test_stability_is_summarised_per_model_with_the_points_folded_away(tmp_path):
+    data = {"points": _points(), "variance_limit": 0.1, "files": {}}
+    counts = study_pages.stability_counts(data["points"])
+    assert counts[("phong normalized / lobe", "llvm_ad_rgb")] == {"ok": 7, "variance": 2}
+    assert counts[("ggx / visible normals", "llvm_ad_rgb")] == {"float32": 1}
+    page = study_pages.stability(data, str(tmp_path))
+    summary, folded = page.split("<details>")
+    # one summary row per model with its total, and no point rows outside <details>
+    rows = re.findall(r"<tr><td>([^<]+)</td><td>llvm_ad_rgb</td><td class=\"num\">(\d+)</td>",
+                      summary)
+    assert rows == [("phong normalized / lobe", "9"), ("ggx / visible normals", "1")]
+    assert "exponent = 100" not in summary
+    assert "The 3 points that are not ok" in folded
+    assert folded.count("exponent = 100") == 2 and folded.count("alpha = 0.001") == 1
