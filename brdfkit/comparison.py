@@ -47,14 +47,16 @@ def check_distinct_names(materials, param="materials"):
         seen[key] = m.name
 
 
-def compare_to_reference(image, ref, label, folder, mask=None, legend=True, noise=None):
+def compare_to_reference(image, ref, label, folder, mask=None, legend=True, noise=None,
+                         metrics=tuple(_metrics.METRICS)):
     """Metrics of ``image`` against ``ref`` over the pixels of ``mask`` (where the
     material is seen, :func:`brdfkit.render.material_mask`; all pixels when None);
     writes ``folder/difference.png``, the ΔE2000 map on the fixed scale of
     :func:`brdfkit.plots.difference_image` (``legend``: its label and colour bar in
     the image; a page gives one legend for all its maps instead).  ``noise``:
     ``(variance of image, of ref, noise image of image, of ref)``, for the errors with
-    the noise of both removed (``metrics["denoised"]``, :func:`brdfkit.metrics.denoised`)."""
+    the noise of both removed (``metrics["denoised"]``, :func:`brdfkit.metrics.denoised`).
+    ``metrics``: the names computed (:data:`brdfkit.metrics.METRICS`; all by default)."""
     image, ref = np.asarray(image, np.float64), np.asarray(ref, np.float64)
     bad = ~(np.isfinite(image).all(axis=-1) & np.isfinite(ref).all(axis=-1))
     de = _metrics.delta_e2000_map(np.where(bad[..., None], 0.0, image),
@@ -64,7 +66,7 @@ def compare_to_reference(image, ref, label, folder, mask=None, legend=True, nois
                      os.path.join(folder, "difference.png"))
     if bad.any():       # a metric of an image with NaN is NaN: said, not hidden
         de = None
-    out = _metrics.compare(image, ref, delta_e_map=de, mask=mask)
+    out = _metrics.compare(image, ref, metrics=metrics, delta_e_map=de, mask=mask)
     if noise is not None and all(x is not None for x in noise) and not bad.any():
         out["denoised"] = _metrics.denoised(image, ref, *noise, mask=mask, delta_e_map=de)
     return out

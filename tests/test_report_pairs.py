@@ -339,3 +339,20 @@ def test_changing_one_reference_recomputes_only_its_renders(pairs_run, tmp_path)
     assert doc["run"]["jobs"]["computed"] == 2       # the new reference and one render
     assert {m["name"]: m["reference"] for m in doc["materials"]}["phong-normalized"] == \
         "ggx-0.3"
+
+
+def test_a_fitted_material_table_is_the_model_fitted_to_its_reference():
+    """``{fit = MODEL, to = MATERIAL}`` in ``materials`` (and in study settings) is the
+    BRDF-space fit of the pairs: the same parameters as fit_one's."""
+    from brdfkit.studies.fit_brdf import FITTED_DEFAULTS, fit_one
+    spec = check_spec({**BASE, "materials": [{"fit": "lambert", "to": "orennayar-0.3"},
+                                             {"fit": "phong", "to": "ggx-0.1", "name": "p"}]})
+    lam, p = spec["materials"]
+    assert (lam.name, p.name) == ("lambert fitted to orennayar-0.3", "p")
+    want = fit_one(resolve("orennayar-0.3"), model="lambert", **FITTED_DEFAULTS)
+    assert lam.spec == want["fitted_bsdf"]
+    assert p.spec["type"] == "phong" and p.spec["exponent"] > 1
+    with pytest.raises(ParameterError, match="materials entry"):
+        check_spec({**BASE, "materials": [{"fit": "ggx", "to": "ggx-0.1"}]})
+    with pytest.raises(ParameterError, match="materials entry"):
+        check_spec({**BASE, "materials": [{"fit": "phong", "to": "no-such"}]})

@@ -329,8 +329,9 @@ def _renders_table(doc, m):
                      f'{num(dn.get("delta_e2000_noise"), DE_FMT)}' if dn else "")
             mets.append(f'<td class="num">relMSE {num(met.get("relmse"))}<br>RMSE '
                         f'{num(met.get("rmse"))}<br>ΔE mean {num(met.get("delta_e2000_mean"), ".2f")}'
-                        f'<br>ΔE p95 {num(met.get("delta_e2000_p95"), ".2f")}<br>FLIP '
-                        f'{num(met.get("flip"), ".3f")}{clean}</td>')
+                        f'<br>ΔE p95 {num(met.get("delta_e2000_p95"), ".2f")}'
+                        + (f'<br>FLIP {num(met.get("flip"), ".3f")}' if "flip" in met else "")
+                        + f'{clean}</td>')
         else:
             diffs.append("<td></td>")
             mets.append("<td></td>")
@@ -465,19 +466,24 @@ def _de_cell(r):
             f'{num(de, DE_FMT)}{"*" if low else ""}</td>')
 
 
-def fitted_params(fit):
-    """The fitted parameters of a pair, in words: each value to 3 significant digits,
-    the tint where there is one, and what is wrong with the fit if anything is."""
+def fitted_params(fit, bsdf=None):
+    """The fitted parameters of a pair, in words: each value to 3 significant digits (a
+    colour as the RGB the fitted ``bsdf`` carries, the reference's tint applied), and
+    what is wrong with the fit if anything is."""
     if not isinstance(fit, dict):
         return num(None)
     params = fit.get("params") or {}
     short = {"exponent": "n", "specular_reflectance": "ks", "diffuse_reflectance": "kd",
              "reflectance": "R"}
-    text = ", ".join(f"{short.get(k, k)} {num(v)}" for k, v in params.items())
-    tint = fit.get("tint")
-    if isinstance(tint, list) and len(tint) == 3 and len({round(float(t), 3)
-                                                          for t in tint}) > 1:
-        text += " × tint (" + ", ".join(num(t, ".3f") for t in tint) + ")"
+    parts = []
+    for k, v in params.items():
+        rgb = (bsdf or {}).get(k) if isinstance(bsdf, dict) else None
+        if isinstance(rgb, dict) and isinstance(rgb.get("value"), list):
+            v = "(" + ", ".join(num(c, ".3f") for c in rgb["value"]) + ")"
+        else:
+            v = num(v)
+        parts.append(f"{short.get(k, k)} {v}")
+    text = ", ".join(parts)
     notes = []
     if fit.get("at_bound"):
         notes.append(f"at its bound: {esc(', '.join(map(str, fit['at_bound'])))}")
@@ -507,7 +513,7 @@ def _pairs(doc):
             cells = f'<td class="error" colspan="{len(scenes) + 1}">fit {esc(p.get("status"))}'
             cells += f': {esc(p.get("error") or "")}</td>'
         else:
-            cells = f'<td>{fitted_params(p.get("fit"))}</td>' + "".join(
+            cells = f'<td>{fitted_params(p.get("fit"), p.get("bsdf"))}</td>' + "".join(
                 _de_cell((p.get("renders") or {}).get(s)) for s in scenes)
         rows.append(f'<tr><th><a href="#{esc(_pair_slug(doc, p.get("name")))}">'
                     f'{esc(p.get("model"))}</a></th><td>{_link(doc, p.get("reference"))}</td>'
@@ -542,7 +548,7 @@ def _pair_sections(doc):
             continue
         bsdf = esc(json.dumps(p.get("bsdf"), default=str))
         out.append(f'<h3 id="{esc(_pair_slug(doc, p.get("name")))}">{esc(p.get("name"))}'
-                   f'</h3><p>{fitted_params(p.get("fit"))}<br><code>{bsdf}</code></p>' +
+                   f'</h3><p>{fitted_params(p.get("fit"), p.get("bsdf"))}<br><code>{bsdf}</code></p>' +
                    _guard("renders of " + str(p.get("name")), lambda p=p: _renders_table(doc, p)))
     if not out:
         return ""

@@ -376,9 +376,15 @@ def _run_render(job, tmp, out):
     return _render_and_compare(job, tmp, out, _material(p["material"]))
 
 
-def _render_and_compare(job, tmp, out, material):
+#: What a fitted pair's render is compared by: every metric but HDR-FLIP, which costs
+#: 0.4 s a 128² image (more than the render) and is not what the pairs table shows.
+PAIR_METRICS = ("relmse", "rmse", "delta_e2000_mean", "delta_e2000_p95")
+
+
+def _render_and_compare(job, tmp, out, material, metrics=None):
     """Render ``material`` in the job's scene; with a dependency (the reference job,
-    first), compare it with that converged render, noise removed."""
+    first), compare it with that converged render, noise removed (``metrics``: the
+    names computed, all by default)."""
     from ..comparison import compare_to_reference
     from ..render import read_exr, render
     p = job["params"]
@@ -396,7 +402,8 @@ def _render_and_compare(job, tmp, out, material):
         data["metrics"] = compare_to_reference(
             res.image, ref, f"{material.name} vs {_reference_name(out, job)}", tmp,
             mask=res.mask, legend=False,          # the page gives one legend for all
-            noise=(res.variance, ref_noise[0], res.noise, ref_noise[1]))
+            noise=(res.variance, ref_noise[0], res.noise, ref_noise[1]),
+            **({"metrics": metrics} if metrics else {}))
         files["difference"] = "difference.png"
     return data, files
 
@@ -415,7 +422,8 @@ def _run_pair(job, tmp, out):
     with open(result_path(out, job["deps"][1]), encoding="utf-8") as f:
         fit = json.load(f)["data"]
     return _render_and_compare(job, tmp, out,
-                               Material(job["params"]["name"], fit["fitted_bsdf"]))
+                               Material(job["params"]["name"], fit["fitted_bsdf"]),
+                               metrics=PAIR_METRICS)
 
 
 def _reference_name(out, job):

@@ -114,6 +114,11 @@ def stability_counts(points):
     return out
 
 
+def _state_class(state):
+    """A count's colour: none for ok, grey for float32 (not testable), red otherwise."""
+    return {"ok": "", "float32": " notrun"}.get(state, " FAIL")
+
+
 def stability(data, out):
     """Per model and variant the count of grid points in each state (the answer at a
     glance), the maps, and every point that is not ok in a folded table."""
@@ -126,7 +131,7 @@ def stability(data, out):
     head = "".join(f"<th>{esc(st)}</th>" for st in states)
     rows = []
     for (model, variant), c in counts.items():
-        cells = "".join(f'<td class="num{" FAIL" if c.get(st) and st != "ok" else ""}">'
+        cells = "".join(f'<td class="num{_state_class(st) if c.get(st) else ""}">'
                         f'{c.get(st, 0) or ""}</td>' for st in states)
         rows.append(f"<tr><td>{esc(model)}</td><td>{esc(variant)}</td>"
                     f'<td class="num">{sum(c.values())}</td>{cells}</tr>')
@@ -134,7 +139,8 @@ def stability(data, out):
     detail = "".join(f"<tr><td>{esc(p['model'])}</td><td>{esc(p['variant'])}</td>"
                      f"<td>{esc(p['parameter'])} = {num(p['value'], 'g')}</td>"
                      f"<td>{num(p['theta_deg'], 'g')}°</td>"
-                     f"<td class='FAIL'>{esc(p['state'])}</td></tr>" for p in bad)
+                     f"<td class='{_state_class(p['state']).strip()}'>{esc(p['state'])}"
+                     f"</td></tr>" for p in bad)
     folded = (f"<details><summary>The {len(bad)} points that are not ok, one per row"
               f"</summary><table><tr><th>model</th><th>variant</th><th>parameter</th>"
               f"<th>θi</th><th>state</th></tr>{detail}</table></details>" if bad else "")
