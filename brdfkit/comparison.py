@@ -19,7 +19,8 @@ from . import plots
 from .errors import ParameterError
 from .io import atomic_write_json
 from .materials import Material
-from .render import RenderResult, check_settings, render, reference, srgb8, write_outputs
+from .render import (RenderResult, check_settings, reference, reference_noise, render, srgb8,
+                     write_outputs)
 
 #: Reference spp when none is given: 16x the test spp, at least 1024.
 def default_reference_spp(spp):
@@ -106,7 +107,8 @@ def run_comparison(scene, mats, out, spp=64, res=128, seed=0, reference_material
     records, results = [], []
     for m, name in zip(mats, names):
         try:
-            res_ = render(scene, m, spp=spp, res=res, seed=seed, progress=progress)
+            res_ = render(scene, m, spp=spp, res=res, seed=seed, progress=progress,
+                          noise=reference_material is not None)
             write_outputs(res_, os.path.join(out, name))
         except Exception as exc:
             records.append(_error_record(m, name, exc))
@@ -133,6 +135,7 @@ def run_comparison(scene, mats, out, spp=64, res=128, seed=0, reference_material
                                     "spp": rspp}
             ref_img = None
         if ref_img is not None:
+            ref_var, ref_noise = reference_noise(ref_path)
             summary["reference"] = {"material": reference_material.name, "spp": rspp,
                                     "cache": ref_path, "cached": cached,
                                     "bsdf": reference_material.spec, "status": "ok"}
@@ -146,7 +149,8 @@ def run_comparison(scene, mats, out, spp=64, res=128, seed=0, reference_material
                 try:
                     rec["metrics"] = compare_to_reference(
                         r.image, ref_img, f"{r.material} vs {reference_material.name}",
-                        os.path.join(out, rec["folder"]), mask=r.mask)
+                        os.path.join(out, rec["folder"]), mask=r.mask,
+                        noise=(r.variance, ref_var, r.noise, ref_noise))
                 except Exception as exc:
                     rec.update({k: v for k, v in _error_record(
                         Material(rec["material"], rec["bsdf"]), rec["folder"], exc).items()
@@ -173,7 +177,8 @@ def format_summary(summary):
     has_ref = ref is not None and ref.get("status", "ok") == "ok"
     head = f"{'material':<28}{'seconds':>9}{'compile':>9}{'Msamples/s':>11}"
     if has_ref:
-        head += f"{'relMSE':>10}{'RMSE':>9}{'dE mean':>9}{'dE p95':>8}{'FLIP':>7}"
+        head += (f"{'relMSE':>10}{'RMSE':>9}{'dE mean':>9}{'dE p95':>8}{'FLIP':>7}"
+                 f"{'dE noise-free':>15}{'noise floor':>13}")
     lines.append(head)
     for rec in summary["materials"]:
         if rec.get("status") == "error" and "seconds" not in rec:
@@ -189,6 +194,9 @@ def format_summary(summary):
             row += (f"{_num(m['relmse'], '>10.2e')}{_num(m['rmse'], '>9.4f')}"
                     f"{_num(m['delta_e2000_mean'], '>9.3f')}"
                     f"{_num(m['delta_e2000_p95'], '>8.2f')}{_num(m['flip'], '>7.4f')}")
+            dn = m.get("denoised") or {}
+            row += (f"{_num(dn.get('delta_e2000_mean'), '>15.1f')}"
+                    f"{_num(dn.get('delta_e2000_noise'), '>13.1f')}")
         lines.append(row)
     if has_ref:
         lines.append(f"reference: {ref['material']} at {ref['spp']} spp "

@@ -355,9 +355,41 @@ def reference(scene, material, res, spp, cache_dir=None, seed=0, progress=True,
     image = _cached_reference(path, warn or _warn)
     if image is not None:
         return image, path, True
-    result = render_reference(scene, material, spp, res, seed, progress, **scene_params)
+    result = render_reference(scene, material, spp, res, seed, progress, noise=True,
+                              **scene_params)
     import mitsuba as mi
+    noise_files = {}
+    for kind in NOISE_KINDS:         # written first: the sidecar, last, names them all
+        extra = f"{path[:-4]}.{kind}.exr"
+        with atomic_path(extra) as tmp:
+            mi.Bitmap(np.asarray(getattr(result, kind), np.float32)).write(tmp)
+        noise_files[kind] = file_record(extra)
     with atomic_path(path) as tmp:
         mi.Bitmap(result.image).write(tmp)
-    atomic_write_json(path[:-4] + ".json", {**result.record(), "file": file_record(path)})
+    atomic_write_json(path[:-4] + ".json", {**result.record(), "file": file_record(path),
+                                           "noise_files": noise_files})
     return result.image, path, False
+
+
+#: The noise measurements a cached reference keeps beside its image.
+NOISE_KINDS = ("variance", "noise")
+
+
+def reference_noise(path):
+    """``(variance, noise)`` of the cached reference at ``path`` (:func:`reference`),
+    each verified against its sidecar's size and SHA-256; ``(None, None)`` where the
+    cache holds none (written before references kept their noise) or they do not match."""
+    from .io import file_record
+    try:
+        with open(path[:-4] + ".json", encoding="utf-8") as f:
+            want = json.load(f)["noise_files"]
+        out = []
+        for kind in NOISE_KINDS:
+            extra = f"{path[:-4]}.{kind}.exr"
+            rec = want[kind]
+            if file_record(extra) != {"size": rec["size"], "sha256": rec["sha256"]}:
+                return None, None
+            out.append(read_exr(extra))
+        return tuple(out)
+    except Exception:           # missing, unreadable or from before: no noise to remove
+        return None, None

@@ -1,6 +1,7 @@
 """The orennayar plugin: Lambert at sigma = 0, albedos against closed forms and an
 independent quadrature written here, validator checks, Mitsuba citizenship."""
 
+import json
 import warnings
 
 import drjit as dr
@@ -399,3 +400,15 @@ def test_fujii_sigma_prime_is_offered_directly_and_reaches_one(llvm_rgb):
                 {"sigma_prime": 1.5}, {"sigma_prime": -0.1}):
         with pytest.raises(Exception, match="sigma_prime"):
             mi.load_dict({"type": "orennayar", **bad})
+
+
+@pytest.mark.parametrize("sigma_prime", [0.25, 1.0])
+def test_the_registry_albedo_of_sigma_prime_is_the_quadrature(sigma_prime):
+    """The registry's closed form rho A(sigma') (brdfkit.models.orennayar) against the
+    quadrature of the plugin's eval at normal incidence; sigma' = 1 is reachable."""
+    from brdfkit import models
+    from brdfkit.materials import resolve
+    p = {"reflectance": 0.8, "sigma_prime": sigma_prime}
+    b = resolve(json.dumps({"type": "orennayar", **p})).load()
+    q = energy.quadrature(b, [0.0])[0][0][0]
+    assert models.get("orennayar").albedo(p) == pytest.approx(q, abs=2e-4)

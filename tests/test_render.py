@@ -159,6 +159,24 @@ def test_render_outputs_and_reference_cache(tmp_path):
     third = run_comparison("point", mats, str(out), **{**kw, "reference_spp": 32})
     assert not third["reference"]["cached"]                       # spp is in the key
     assert os.path.exists(out / "ggx-0.1" / "difference.png")
+    # the cached reference keeps its noise: the same BSDF at two sample counts has a
+    # noise-free relMSE of 0 within 3 standard errors, the other BSDF one far above it
+    dn = {r["material"]: r["metrics"]["denoised"] for r in second["materials"]}
+    assert abs(dn["ggx-0.1"]["relmse_estimate"]) <= 3 * dn["ggx-0.1"]["relmse_stderr"], dn
+    assert dn["ggx-0.1"]["relmse_raw"] > 1.5 * dn["ggx-0.1"]["relmse_estimate"]
+    assert dn["lambert"]["relmse_estimate"] > 5 * dn["lambert"]["relmse_stderr"]
+    assert dn["lambert"]["delta_e2000_mean"] > dn["lambert"]["delta_e2000_noise"]
+    from brdfkit.comparison import format_summary
+    assert "noise floor" in format_summary(second).splitlines()[0]
+    # a damaged noise file: the comparison goes on without the noise-free errors
+    from brdfkit.render import reference_noise
+    path = second["reference"]["cache"]
+    assert all(x is not None for x in reference_noise(path))
+    with open(path[:-4] + ".noise.exr", "r+b") as f:
+        f.truncate(100)
+    assert reference_noise(path) == (None, None)
+    fourth = run_comparison("point", mats[:1], str(tmp_path / "out4"), **kw)
+    assert fourth["reference"]["cached"] and "denoised" not in fourth["materials"][0]["metrics"]
 
 
 def test_material_mask_covers_the_spheres_projected_disk(llvm_rgb):

@@ -34,15 +34,30 @@ def coefficients(sigma, form="fujii"):
     return a, ratio * a
 
 
+def fujii_coefficients(sigma_prime):
+    """(A, B) of the Fujii form given Fujii's sigma' = B/A directly.
+
+    >>> fujii_coefficients(0.0)
+    (1.0, 0.0)
+    """
+    a = 1 / (1 + FUJII_K * float(sigma_prime))
+    return a, float(sigma_prime) * a
+
+
+def _a(p):
+    if "sigma_prime" in p:
+        return fujii_coefficients(p["sigma_prime"])[0]
+    return coefficients(p.get("sigma", 0.3), p.get("form", "fujii"))[0]
+
+
 def _albedo(p):
     rho = mean(p.get("reflectance", 0.5))
-    a, _ = coefficients(p.get("sigma", 0.3), p.get("form", "fujii"))
-    return None if rho is None else rho * a
+    return None if rho is None else rho * _a(p)
 
 
 def _from_albedo(albedo, p=None):
     p = dict(p or {})
-    a, _ = coefficients(p.get("sigma", 0.3), p.get("form", "fujii"))
+    a = _a(p)
     return {**p, "reflectance": scaled(albedo, 1 / a)}
 
 
@@ -55,6 +70,8 @@ MODEL = Model(
         Parameter("sigma", "float", 0.3, "standard deviation of the facet slope angle "
                   "(radians)", low=0.0, high=3.4e38,
                   sweep=(0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0, 1.5)),
+        Parameter("sigma_prime", "float", 0.0, "Fujii's sigma' = B/A itself (fujii form, "
+                  "instead of sigma; sigma reaches only sigma' < 0.9)", low=0.0, high=1.0),
         Parameter("form", "string", "fujii", "the model's form",
                   choices=("fujii", "qualitative")),
         Parameter("sampling", "string", "cosine", "the sampling strategy",
