@@ -356,3 +356,9 @@ def test_a_fitted_material_table_is_the_model_fitted_to_its_reference():
         check_spec({**BASE, "materials": [{"fit": "ggx", "to": "ggx-0.1"}]})
     with pytest.raises(ParameterError, match="materials entry"):
         check_spec({**BASE, "materials": [{"fit": "phong", "to": "no-such"}]})
+    # a fit that does not follow its reference, or a reference with no lobe, is no
+    # approximation: refused, not reported
+    with pytest.raises(ParameterError, match="a fit that converges"):
+        check_spec({**BASE, "materials": [{"fit": "lambert", "to": "ggx-0.1"}]})
+    with pytest.raises(ParameterError, match="a BSDF with a lobe"):
+        check_spec({**BASE, "materials": [{"fit": "phong", "to": '{"type": "conductor"}'}]})

@@ -21,8 +21,8 @@ surfaces", EGSR 2007; E. Heitz, "Understanding the masking-shadowing function",
 JCGT 2014; Mitsuba 3, ``src/bsdfs/roughconductor.cpp``, ``roughplastic.cpp``.
 """
 
-from . import metals
 from .base import RGB_VARIANTS_KEY, Model, Parameter, Preset, Sweep, mean, scaled
+from .metals import METALS, conductor_rgb
 
 ROUGHNESS = (1e-3, 3e-3, 1e-2, 0.03, 0.08, 0.2, 0.5, 1.0)
 _ALPHA = Parameter("alpha", "float", 0.1, "microfacet roughness (RMS slope)", low=0.0,
@@ -46,8 +46,8 @@ DIFFUSE = Model(
 def _conductor(name, distribution, alpha, material, what):
     label = {"ggx": "GGX", "beckmann": "Beckmann"}[distribution]
     params = {"distribution": distribution, "alpha": alpha, "material": material}
-    if material in metals.METALS:
-        params[RGB_VARIANTS_KEY] = metals.conductor_rgb(material)
+    if material in METALS:
+        params[RGB_VARIANTS_KEY] = conductor_rgb(material)
     return Preset(name, params, f"Mitsuba roughconductor, {label}, alpha {alpha}, {what}")
 
 

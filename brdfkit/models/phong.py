@@ -15,8 +15,9 @@ model for physically based rendering", 1994.
 
 import math
 
-from . import metals
-from .base import RGB_VARIANTS_KEY, FitParam, FitSpec, Model, Parameter, Preset, Sweep, mean, rgb, scaled
+from .base import (RGB_VARIANTS_KEY, FitParam, FitSpec, Model, Parameter, Preset, Sweep, mean,
+                   rgb, scaled)
+from .metals import F0_RGB, f0_texture
 
 EXPONENTS = (1.0, 5.0, 30.0, 150.0, 1e3, 5e3, 3e4, 1e5)
 
@@ -24,8 +25,8 @@ EXPONENTS = (1.0, 5.0, 30.0, 150.0, 1e3, 5e3, 3e4, 1e5)
 def gold_ks():
     """ks of the gold presets: Au's F0 spectrum, its RGB in RGB variants
     (:mod:`.metals`)."""
-    return {"specular_reflectance": metals.f0_texture("Au"),
-            RGB_VARIANTS_KEY: {"specular_reflectance": rgb(*metals.F0_RGB["Au"])}}
+    return {"specular_reflectance": f0_texture("Au"),
+            RGB_VARIANTS_KEY: {"specular_reflectance": rgb(*F0_RGB["Au"])}}
 
 
 def mirror_exponent(alpha):

@@ -9,9 +9,7 @@ is replaced by a box with its error and traceback, so ``index.html`` is written
 whatever ``results.json`` holds.
 """
 
-import html
 import json
-import math
 import os
 import re
 import traceback
@@ -21,6 +19,7 @@ from .. import plots
 from ..comparison import folder_name
 from ..io import atomic_write_text
 from ..materials import spec_key
+from .markup import DE_FMT, esc, num
 from .results import RESULTS, check_result
 
 TEMPLATE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "template.html")
@@ -32,21 +31,10 @@ RESULT_TEXT = {"pass": "pass", "warn": "warn", "FAIL": "FAIL", "xfail": "xfail (
 ORDER = RESULTS
 
 
-def esc(x):
-    return html.escape(str(x))
 
 
-def num(x, fmt=".3g"):
-    """``x`` formatted with ``fmt``; NaN, inf and missing values as a visible marker."""
-    if x is None:
-        return '<span class="nonfinite" title="missing value">–</span>'
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return esc(x)
-    if not math.isfinite(v):
-        return f'<span class="nonfinite" title="non-finite value">{esc(v)}</span>'
-    return esc(format(v, fmt))
+
+
 
 
 def _first_seed(entry):
@@ -147,13 +135,7 @@ def _failures(doc):
             f'the next run runs them again.</p>{items}')
 
 
-def figures_html(files):
-    """A ``<div class="figs">`` of ``{caption: relative path}`` images ("" when empty)."""
-    if not files:
-        return ""
-    figs = "".join(f'<figure><img src="{esc(p)}" alt="{esc(k)}"></figure>'
-                   for k, p in files.items())
-    return f'<div class="figs">{figs}</div>'
+
 
 
 def error_box(what, exc=None, message=None, tb=None):
@@ -442,9 +424,7 @@ def _references(doc):
             f'<tr><th>reference</th>{head}</tr>{"".join(body)}</table>')
 
 
-#: How a noise-free mean ΔE2000 is shown: to 0.1, what the noise removal is tested to
-#: (a known albedo difference within 0.05: tests/test_render.py).
-DE_FMT = ".1f"
+
 
 
 def _de_cell(r):

@@ -19,7 +19,7 @@ import threading
 import time
 
 from ..io import MANIFEST, check_output_dir, warn
-from . import jobs as _jobs
+from .jobs import load_cached, plan, run_job
 from ..plugins import ensure_variant
 from ..pool import JobCrashed, JobTimedOut
 from .executors import check_executor, make_executor
@@ -62,7 +62,7 @@ def execute(job_list, out, executor, progress=True, interrupt_after=None, warn_=
     waiting, running, bar = [], {}, None
     try:
         for job in job_list:
-            cached = _jobs.load_cached(out, job, warn_)
+            cached = load_cached(out, job, warn_)
             if cached is not None:
                 results[job["hash"]] = cached
                 stats["cached"] += 1
@@ -80,7 +80,7 @@ def execute(job_list, out, executor, progress=True, interrupt_after=None, warn_=
                     stats["failed"] += 1
                     bar and bar.update(1)
                 elif all(r is not None for r in dep_results):
-                    running[executor.submit(_jobs.run_job, job, out)] = job
+                    running[executor.submit(run_job, job, out)] = job
                 else:
                     still.append(job)
             waiting = still
@@ -205,7 +205,7 @@ def run_report(spec, out=None, executor="local", scheduler=None, workers=None, p
         write_mark(out, written_figures(out))        # the folder is a report from now on
         _remove_temporaries(out)
         t0 = time.perf_counter()
-        job_list = _jobs.plan(spec)
+        job_list = plan(spec)
         kwargs = {"processes": dask_processes} if executor == "dask" else {}
         timeout = job_timeout if job_timeout is not None else spec.get("job_timeout")
         ex = make_executor(executor, spec["variant"], workers, scheduler,

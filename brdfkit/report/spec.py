@@ -137,7 +137,7 @@ except ImportError:              # Python < 3.11
 from ..comparison import check_distinct_names
 from ..errors import EnvironmentProblem, ParameterError
 from ..materials import resolve
-from ..plugins import plugin_record
+from ..plugins import ensure_variant, plugin_record
 from ..render import MAX_SPP, RES_RANGE
 from ..studies.base import as_material
 from ..variant import SUPPORTED_VARIANTS
@@ -253,7 +253,6 @@ def _probe(spec, study_materials=()):
     from ..materials import check_bsdf_type
     from ..plugins import ensure_imported
     from ..studies.base import require_lobe
-    from ..plugins import ensure_variant
     named = [("materials", m, False) for m in spec["materials"]]
     named += [("render.reference", spec["render"]["reference"], False)]
     named += [("references", m, False) for m in spec.get("references", {}).values()]
@@ -460,6 +459,10 @@ def _validate(spec, base_dir=None, extra_plugins=(), default_xfail=None, default
         raise ParameterError("variant", spec["variant"], "one of " + ", ".join(built) +
                              " (the report's checks need a JIT variant: not scalar_*)")
     spec["plugins"] = _plugins(spec, base_dir, extra_plugins)
+    try:            # the spec's variant and plugins first: {fit, to} materials fit in them
+        ensure_variant(spec["variant"], spec["plugins"], param="plugins")
+    except EnvironmentProblem:      # checked again (and reported by the jobs) in _probe
+        pass
     seeds = spec["seeds"]
     if not isinstance(seeds, list) or not seeds or \
             not all(isinstance(s, int) and s >= 0 for s in seeds):

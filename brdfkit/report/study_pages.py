@@ -6,7 +6,7 @@ report folder.  The studies (:mod:`brdfkit.studies`) compute; the report owns ev
 page, so no study imports :mod:`brdfkit.report`.
 """
 
-from .html import DE_FMT, esc, figures_html, num
+from .markup import DE_FMT, esc, figures_html, num
 
 
 def _conv_figures(files):

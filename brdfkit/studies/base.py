@@ -42,8 +42,9 @@ def as_material(value, name="material", base_dir=None):
         if isinstance(value, dict) and set(value) in ({"fit", "to"}, {"fit", "to", "name"}):
             from .fit_brdf import fit_model, fitted_material
             fit_model(value["fit"])
-            return fitted_material(value["fit"], as_material(value["to"], name, base_dir),
-                                   value.get("name"))
+            ref = as_material(value["to"], name, base_dir)
+            require_lobe(name, ref)
+            return fitted_material(value["fit"], ref, value.get("name"))
         if isinstance(value, dict) and set(value) == {"name", "bsdf"}:
             m = resolve(value["bsdf"], base_dir)
             m.name = str(value["name"])

@@ -67,7 +67,8 @@ def fitted_material(model, reference, name=None, **settings):
     """The Material of ``model`` fitted in BRDF space to the Material ``reference``
     (:func:`fit_one` with :data:`FITTED_DEFAULTS`), named :func:`fitted_name` unless
     ``name`` is given; computed once per process and variant.  Sets brdfkit's default
-    variant if none is set."""
+    variant if none is set.  A fit that does not converge is a ParameterError: such a
+    material would be no approximation of the reference."""
     from ..materials import Material
     from ..variant import set_variant
     if mi.variant() is None:
@@ -75,7 +76,12 @@ def fitted_material(model, reference, name=None, **settings):
     opts = {**FITTED_DEFAULTS, **settings}
     key = (model, reference.key, mi.variant(), tuple(sorted(opts.items())))
     if key not in _FITTED:
-        _FITTED[key] = fit_one(reference, model=model, **opts)["fitted_bsdf"]
+        rec = fit_one(reference, model=model, **opts)
+        if not rec["converged"]:        # a material that is no fit is no approximation
+            raise ParameterError("fit", fitted_name(model, reference.name),
+                                 f"a fit that converges; this one did not: "
+                                 f"{rec['not_converged_reason']}")
+        _FITTED[key] = rec["fitted_bsdf"]
     return Material(name or fitted_name(model, reference.name), _FITTED[key])
 
 
