@@ -1,4 +1,4 @@
-"""The comparison scenes: a sphere, its lights, a camera (see README "Scenes"); or yours.
+"""The comparison scenes: a sphere, its lights, a camera (see docs/rendering.md); or yours.
 
 The shipped scenes are Mitsuba XML files in the repository's ``scenes/`` folder,
 installed as the data package ``brdfkit.data.scenes`` and found through

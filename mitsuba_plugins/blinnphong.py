@@ -26,7 +26,7 @@ much; the largest, 7.52 %, is near n = 8.8).
 With Walter et al.'s mapping n = 2/alpha^2 - 2 the lobe D(h) = (n+2)/(2 pi) cos^n(theta_h)
 is a stand-in for Beckmann's distribution of roughness alpha: equal at h = n,
 ln(D_BP / D_Beckmann) = -theta_h^2 + theta_h^4/(2 alpha^2) + ... across the lobe
-(the README lists the measured agreement for alpha = 0.05 ... 0.4).
+(docs/plugins.md lists the measured agreement for alpha = 0.05 ... 0.4).
 
 Sampling (``sampling=...``): ``mixture`` (default) picks the cosine-hemisphere
 warp or the half-vector lobe with probabilities proportional to the two terms'

@@ -1,6 +1,6 @@
 """The plugins as full Mitsuba citizens (issues 9 and 11): attributes, Python-API
 arguments, checked and rolled-back ``mi.traverse`` updates, warnings, stored precision,
-and the README's figures for the ``lighting`` form and the lobe-selection weights."""
+and docs/plugins.md's figures for the ``lighting`` form and the lobe-selection weights."""
 
 import os
 import subprocess
@@ -343,7 +343,7 @@ def test_the_largest_float32_exponent_keeps_eval_and_sampling_finite(form):
         assert np.all(np.isfinite(flat(weight))) and np.all(np.isfinite(flat(bs.pdf)))
 
 
-# -- 7. the README's figures, from an independent quadrature -----------------------------
+# -- 7. docs/plugins.md's figures, from an independent quadrature -----------------------------
 
 def lighting_albedo_closed_form(theta, kd, ks):
     """n = 1, light along wi: int (r.w)+ (n.w) dw = (2/3)((pi - t) cos t + sin t) for

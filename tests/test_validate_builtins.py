@@ -1,7 +1,7 @@
 """Mitsuba 3.9.1's own BSDFs through the validator: none fails, over three seeds, and
 what it finds in them is what an independent analysis predicts.
 
-Findings (README, "What the validator found in Mitsuba 3.9.1"):
+Findings (docs/validation.md, "What the validator found in Mitsuba 3.9.1"):
 
 * Beckmann: ``eval``, ``pdf`` and the weight use Mitsuba's rational approximation
   of Smith's G1 ("< 0.35 %"), while ``sample_visible`` draws from the exact

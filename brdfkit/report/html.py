@@ -514,8 +514,8 @@ def _pairs(doc):
             'seen (not the background both share), with the noise of both renders removed, '
             'to 0.1 (what the noise removal is tested to); <code>*</code>: below the noise '
             'floor (what two renders of one BSDF at these sample counts differ by), not a '
-            'difference the renders resolve. 0 is identical; 2 is about what a careful '
-            'observer notices side by side.</p>'
+            'difference the renders resolve. 0 is identical; the select study\'s default '
+            'tolerance is 2.</p>'
             f'<table><tr><th>model</th><th>reference</th><th>fitted parameters</th>{head}'
             f'</tr>{"".join(rows)}</table>')
 

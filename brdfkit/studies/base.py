@@ -40,8 +40,9 @@ def as_material(value, name="material", base_dir=None):
         return value
     try:
         if isinstance(value, dict) and set(value) in ({"fit", "to"}, {"fit", "to", "name"}):
-            from .fit_brdf import fit_model, fitted_material
+            from .fit_brdf import fit_model, fitted_material, need_variant
             fit_model(value["fit"])
+            need_variant()
             ref = as_material(value["to"], name, base_dir)
             require_lobe(name, ref)
             return fitted_material(value["fit"], ref, value.get("name"))

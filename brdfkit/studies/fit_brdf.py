@@ -63,6 +63,14 @@ def fitted_name(model, reference):
     return f"{model} fitted to {reference}"
 
 
+def need_variant():
+    """Set brdfkit's default variant if none is set (a fit evaluates BSDFs): where none
+    can start, the :class:`~brdfkit.errors.EnvironmentProblem` that says the fix."""
+    from ..variant import set_variant
+    if mi.variant() is None:
+        set_variant()
+
+
 def fitted_material(model, reference, name=None, **settings):
     """The Material of ``model`` fitted in BRDF space to the Material ``reference``
     (:func:`fit_one` with :data:`FITTED_DEFAULTS`), named :func:`fitted_name` unless
@@ -70,9 +78,7 @@ def fitted_material(model, reference, name=None, **settings):
     variant if none is set.  A fit that does not converge is a ParameterError: such a
     material would be no approximation of the reference."""
     from ..materials import Material
-    from ..variant import set_variant
-    if mi.variant() is None:
-        set_variant()
+    need_variant()
     opts = {**FITTED_DEFAULTS, **settings}
     key = (model, reference.key, mi.variant(), tuple(sorted(opts.items())))
     if key not in _FITTED:
