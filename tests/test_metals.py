@@ -119,4 +119,5 @@ def test_spectral_presets_use_the_spectrum_itself():
     np.testing.assert_allclose(f * 2 * np.pi / (n + 2), truth, rtol=5e-3)   # F0 interpolated
     _, w = mi.load_dict({"type": "conductor", "material": "Au"}).sample(
         mi.BSDFContext(), si, 0.5, mi.Point2f(0.5, 0.5))
-    np.testing.assert_allclose(np.array(w).ravel(), truth, rtol=5e-3)   # Mitsuba interpolates eta, k
+    # Mitsuba interpolates eta and k, not F0
+    np.testing.assert_allclose(np.array(w).ravel(), truth, rtol=5e-3)

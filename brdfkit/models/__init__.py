@@ -25,7 +25,8 @@ import xml.etree.ElementTree as ET
 
 from ..errors import ParameterError
 from . import blinnphong, lambert, mitsuba_builtin, orennayar, phong
-from .base import FAMILIES, LOBES, RGB_VARIANTS_KEY, FitParam, FitSpec, Model, Parameter, Preset, Sweep
+from .base import (FAMILIES, LOBES, RGB_VARIANTS_KEY, FitParam, FitSpec, Model, Parameter,
+                   Preset, Sweep)
 
 __all__ = ["Model", "Parameter", "Preset", "Sweep", "FitSpec", "FitParam", "FAMILIES",
            "LOBES", "register", "get", "models", "model_of", "params_of", "presets",

@@ -528,7 +528,8 @@ def _pair_sections(doc):
             continue
         bsdf = esc(json.dumps(p.get("bsdf"), default=str))
         out.append(f'<h3 id="{esc(_pair_slug(doc, p.get("name")))}">{esc(p.get("name"))}'
-                   f'</h3><p>{fitted_params(p.get("fit"), p.get("bsdf"))}<br><code>{bsdf}</code></p>' +
+                   f'</h3><p>{fitted_params(p.get("fit"), p.get("bsdf"))}<br>'
+                   f'<code>{bsdf}</code></p>' +
                    _guard("renders of " + str(p.get("name")), lambda p=p: _renders_table(doc, p)))
     if not out:
         return ""

@@ -235,12 +235,11 @@ def _fitted_pairs(by_kind):
     """``[pairs]``: one record per model and reference, in plan order: ``name``,
     ``model``, ``reference``, ``bsdf`` (the fitted material), ``fit`` (its parameters,
     convergence, bounds) and ``renders`` per scene, compared with the reference."""
-    fits = {job["hash"]: res for job, res in by_kind.get("fit", [])}
     out = {}
     for job, res in by_kind.get("fit", []):
         p = job["params"]
-        name = job["label"][len("fit of "):]
-        rec = {"name": name, "model": p["model"], "reference": p["reference"]["name"],
+        rec = {"name": fitted_name(p["model"], p["reference"]["name"]), "model": p["model"],
+               "reference": p["reference"]["name"],
                "bsdf": None, "fit": None, "renders": {}, "status": "not run"}
         if res is not None:
             rec["status"] = res["status"]
@@ -252,7 +251,7 @@ def _fitted_pairs(by_kind):
         out[job["hash"]] = rec
     for job, res in by_kind.get("pair", []):
         rec = out.get(job["deps"][1])
-        if rec is not None and job["deps"][1] in fits:
+        if rec is not None:
             rec["renders"][job["params"]["scene"]["scene"]] = _render_record(res)
     return list(out.values())
 

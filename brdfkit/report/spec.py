@@ -113,9 +113,10 @@ fitted parameters, and whether the fit converged or stopped at a bound, go with 
 shipped table is the default report's); one that gives some of its keys takes the
 rest from the shipped table.
 
-``[references]`` declares comparisons of the spec's own materials: it maps a material name (one of the spec's) to
-the material its renders are compared with (difference image and metrics against
-that material's converged render, ``reference_spp``), written like any material;
+``[references]`` declares comparisons of the spec's own materials: it maps a material
+name (one of the spec's) to the material its renders are compared with (difference
+image and metrics against that material's converged render, ``reference_spp``),
+written like any material;
 a value that is one of the spec's material names is that material.  ``""`` means
 no comparison; materials without an entry use ``[render] reference`` (which may
 also name one of the spec's materials).  A material whose reference is itself is
@@ -151,7 +152,6 @@ DEFAULT_SPEC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__fi
 MAX_JOB_TIMEOUT = 7 * 24 * 3600
 KNOWN = {"name", "variant", "plugins", "seeds", "job_timeout", "materials", "scenes", "checks",
          "studies", "render", "tolerances", "expected_failures", "references", "pairs"}
-
 
 
 def _defaults():
@@ -423,12 +423,12 @@ def _pairs(spec, base_dir=None):
     if not isinstance(p["references"], list):
         raise ParameterError("pairs.references", p["references"], "a list of materials")
     own = {m.key: m for m in spec["materials"]}
+    names = {m.name: m for m in spec["materials"]}
     refs = []
     for entry in p["references"]:
         try:
-            m = (_material(entry, base_dir) if not (isinstance(entry, str) and entry in
-                                                   {x.name for x in spec["materials"]})
-                 else next(x for x in spec["materials"] if x.name == entry))
+            m = (names[entry] if isinstance(entry, str) and entry in names
+                 else _material(entry, base_dir))
         except ParameterError as exc:
             raise ParameterError("pairs.references", entry, exc.allowed) from None
         refs.append(own.get(m.key, m))
