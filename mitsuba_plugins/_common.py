@@ -362,6 +362,13 @@ def sample_record(wo, value, pdf, glossy=None):
     return bs, sample_weight(value, pdf)
 
 
+def glossy_label(ctx, chose_lobe):
+    """Where a diffuse-plus-lobe BSDF's sample is labelled component 1 (glossy): where it
+    chose the lobe, and everywhere when ``ctx`` disables the diffuse component (with
+    ``cosine`` or ``uniform`` sampling no lobe is chosen, yet the sample is the lobe's)."""
+    return chose_lobe | mi.Bool(not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection, 0))
+
+
 def hemisphere_direction(sampling, sample2):
     """A direction from the ``cosine`` or ``uniform`` hemisphere warp."""
     if sampling == "cosine":

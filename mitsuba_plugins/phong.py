@@ -76,7 +76,8 @@ import drjit as dr
 import mitsuba as mi
 
 from ._common import (bsdf_base, channel_mean, check_exponent, check_range, choice, cos_power,
-                      get_reflectance, sample_record, stored_code, stored_float, value_of)
+                      get_reflectance, glossy_label, sample_record, stored_code, stored_float,
+                      value_of)
 
 VARIANT = mi.variant()
 
@@ -198,7 +199,8 @@ class Phong(bsdf_base()):
         else:
             wo = dr.select(choose_lobe, self._sample_lobe(si.wi, sample2),
                            mi.warp.square_to_cosine_hemisphere(sample2))
-        return sample_record(wo, *self._eval_pdf(ctx, si, wo, active, terms), choose_lobe)
+        return sample_record(wo, *self._eval_pdf(ctx, si, wo, active, terms),
+                             glossy_label(ctx, choose_lobe))
 
     def eval_diffuse_reflectance(self, si, active=True):
         return self.m_kd.eval(si, active)

@@ -71,6 +71,25 @@ def test_component_selection_through_the_context():
     assert np.all(np.array(bs.sampled_component) == 1)
 
 
+@pytest.mark.parametrize("plugin", ["phong", "blinnphong"])
+@pytest.mark.parametrize("sampling", ["mixture", "cosine", "uniform"])
+def test_a_sample_is_labelled_with_the_component_the_context_allows(plugin, sampling):
+    """With ctx.component = 1 (glossy only) every sample is component 1, glossy, whatever
+    the strategy (cosine and uniform choose no lobe: they used to say 0, diffuse); with
+    component 0 every sample is 0, diffuse."""
+    b = mi.load_dict({"type": plugin, "exponent": 10, "sampling": sampling})
+    gen = np.random.default_rng(1)
+    si = query.interaction(np.repeat(local_dirs([30]), 512, axis=0))
+    F = mi.BSDFFlags
+    for comp, flag in ((1, F.GlossyReflection), (0, F.DiffuseReflection)):
+        ctx = mi.BSDFContext()
+        ctx.component = comp
+        bs, _ = b.sample(ctx, si, mi.Float(gen.random(512)),
+                         mi.Point2f(gen.random(512), gen.random(512)))
+        assert np.all(np.array(bs.sampled_component) == comp), (plugin, sampling, comp)
+        assert np.all(np.array(bs.sampled_type) == int(flag)), (plugin, sampling, comp)
+
+
 def test_textured_parameters_vary_over_the_surface():
     tex = {"type": "checkerboard", "color0": {"type": "rgb", "value": [0.1, 0.1, 0.1]},
            "color1": {"type": "rgb", "value": [0.9, 0.9, 0.9]}}
