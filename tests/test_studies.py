@@ -6,6 +6,7 @@ import os
 import numpy as np
 import pytest
 
+from brdfkit import models
 from brdfkit.cli import main
 from brdfkit.materials import resolve
 from brdfkit.studies import convergence, fit, select, stability
@@ -398,3 +399,25 @@ def test_an_image_fit_never_loses_to_its_brdf_space_start():
             assert dis["image_error_gain"] >= 0 and dis["image_error_gain_stderr"] >= 0
             assert dis["significant"] == (dis["image_error_gain"]
                                           > 2 * dis["image_error_gain_stderr"])
+
+
+def test_stability_sweeps_every_registered_axis_with_each_models_own_values():
+    """Every registry sweep is a stability model (Oren-Nayar's sigma too), its values are
+    its own model's, and ``exponents`` overrides the exponent axes only."""
+    on, ph = "orennayar fujii / cosine", "phong normalized / lobe"
+    assert stability.MODELS[on][0] == "sigma"
+    assert set(stability.MODELS) == set(models.sweeps())
+    parts = stability.parts(stability.Config(models=(on, ph), exponents=(1.0, 10.0)))
+    values = {p["model"]: p["values"] for p in parts}
+    assert values[ph] == [1.0, 10.0]
+    assert values[on] == [float(v) for v in models.get("orennayar").parameter("sigma").sweep]
+
+
+@pytest.mark.slow
+def test_stability_of_oren_nayar_over_sigma_is_ok_everywhere():
+    """Fujii's Oren-Nayar with cosine sampling: no state but ok over its sigma range
+    (its albedo is at most rho, its sampler the cosine warp: nothing to go wrong)."""
+    d = stability.run(stability.Config(models=("orennayar fujii / cosine",),
+                                       angles=(0.0, 60.0, 89.0)))
+    assert len(d["points"]) == 3 * len(models.get("orennayar").parameter("sigma").sweep)
+    assert {p["state"] for p in d["points"]} == {"ok"}

@@ -49,10 +49,11 @@ from ..validate import energy, peaks, query, sampling
 from ..validate.record import DEFAULT_TOLERANCES, sidak
 from .base import StudyConfig, check_int
 
-#: ``{parameter: values}``: each swept parameter's axis, from the registry entries.
-AXES = {s.axis: m.parameter(s.axis).sweep for m, s in models.sweeps().values()}
-EXPONENTS = AXES["exponent"]
-ROUGHNESS = AXES["alpha"]
+#: ``{label: values}``: each registered sweep's own axis values, from its model's
+#: registry entry (keyed by sweep, so that two models' axes of one name never mix).
+AXES = {label: tuple(m.parameter(sw.axis).sweep) for label, (m, sw) in models.sweeps().items()}
+#: The settings that replace the registry's values for every sweep of an axis.
+OVERRIDES = {"exponent": "exponents", "alpha": "roughness"}
 ANGLES = (0.0, 30.0, 60.0, 75.0, 85.0, 89.0, 89.5, 89.9)
 VARIANCE_LIMIT = 0.05
 #: The sweep's quadrature and chi-square effort: its states need 1 % (the
@@ -66,10 +67,9 @@ CHI2_BOXES = 120_000
 STATES = ("ok", "variance", "sampling", "bias", "energy", "non-finite", "float32")
 
 #: ``{label: (axis, plugin dict)}``: every registered model's stability sweeps
-#: (:mod:`brdfkit.models`) whose axis this study sweeps.
+#: (:mod:`brdfkit.models`), whatever their axis (Oren-Nayar's sigma too).
 MODELS = {label: (sweep.axis, model.spec(**sweep.base))
-          for label, (model, sweep) in models.sweeps().items()
-          if sweep.axis in ("exponent", "alpha")}
+          for label, (model, sweep) in models.sweeps().items()}
 
 
 def non_finite_table(bsdfs, angles, seed, n=4096):
@@ -153,14 +153,16 @@ def _confirm(bsdf, theta, alpha, tol, seed):
 @dataclasses.dataclass
 class Config(StudyConfig):
     """The sweep's settings.  ``models``: names from :data:`MODELS` (None: all of them).
+    ``exponents`` / ``roughness``: the values of every ``exponent`` / ``alpha`` axis
+    (None: each model's own, :data:`AXES`; other axes always take the registry's).
     ``plugin_variants``: variants swept for brdfkit's own plugins only (the models of
     ``models`` that the registry does not mark ``builtin``) on every other exponent, roughness and angle (a 4 x 4 sub-grid of the
     default grid), with seed ``seed + 1``: Mitsuba's C++ models have one code path for
     every variant."""
     NAME = "stability"
     models: Optional[Tuple[str, ...]] = None
-    exponents: Tuple[float, ...] = EXPONENTS
-    roughness: Tuple[float, ...] = ROUGHNESS
+    exponents: Optional[Tuple[float, ...]] = None
+    roughness: Optional[Tuple[float, ...]] = None
     angles: Tuple[float, ...] = ANGLES
     variants: Tuple[str, ...] = ("llvm_ad_rgb",)
     plugin_variants: Tuple[str, ...] = ()
@@ -186,6 +188,8 @@ class Config(StudyConfig):
         for field, lo, hi in (("exponents", 0, None), ("roughness", 0, None),
                               ("angles", None, 90)):
             values = getattr(self, field)
+            if values is None and field != "angles":
+                continue
             ok = bool(values) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                       and np.isfinite(v) and (lo is None or v > lo) and
                                       (hi is None or 0 <= v < hi) for v in values)
@@ -211,6 +215,18 @@ class Config(StudyConfig):
         check_int(p, "seed", self.seed, 0)
 
 
+def axis_values(config, label):
+    """The values swept for the sweep ``label``: the config's override for its axis
+    (``exponents``, ``roughness``) where given, else the registry's own.
+
+    >>> axis_values(Config(), "orennayar fujii / cosine")[-1]
+    1.5
+    """
+    override = OVERRIDES.get(MODELS[label][0])
+    given = getattr(config, override) if override else None
+    return tuple(given) if given is not None else AXES[label]
+
+
 def parts(config):
     """The sweep in independent parts, one per (variant, model), each a JSON-able dict:
     the report runs them as parallel jobs (:func:`run_part`) and :func:`merge` joins
@@ -218,23 +234,22 @@ def parts(config):
     of the whole sweep: the merged result does not depend on how it was split."""
     c = config.check()
     names = list(c.models or MODELS)
-    sweeps = [(names, c.exponents, c.roughness, c.angles, c.variants, c.seed)]
+    grid = {m: [float(v) for v in axis_values(c, m)] for m in names}
+    sweeps = [(names, grid, c.angles, c.variants, c.seed)]
     if c.plugin_variants:
         sweeps.append(([m for m in names if not models.sweeps()[m][0].builtin],
-                       c.exponents[::2], c.roughness[::2], c.angles[::2], c.plugin_variants,
-                       c.seed + 1))
+                       {m: v[::2] for m, v in grid.items()}, c.angles[::2],
+                       c.plugin_variants, c.seed + 1))
     out = []
-    for which, (names_, exponents, roughness, angles, variants, seed) in enumerate(sweeps):
-        grid = {"exponent": [float(v) for v in exponents],
-                "alpha": [float(v) for v in roughness]}
-        count = sum(len(grid[MODELS[m][0]]) for m in names_) * len(angles) * len(variants)
+    for which, (names_, grid, angles, variants, seed) in enumerate(sweeps):
+        count = sum(len(grid[m]) for m in names_) * len(angles) * len(variants)
         alpha = sidak(c.significance, 4 * count)   # energy, chi-square and mass, every point
         gen = query.rng(seed)
         for variant in variants:
             for name in names_:
                 out.append({"label": f"{name} ({variant})", "index": len(out),
                             "sweep": which, "variant": variant, "model": name,
-                            "values": grid[MODELS[name][0]],
+                            "values": grid[name],
                             "angles": [float(a) for a in angles],
                             "seed": int(gen.integers(1 << 30)), "alpha": alpha,
                             "samples": c.samples, "chi2_samples": c.chi2_samples,
