@@ -50,7 +50,7 @@ def test_image_fit_error_is_no_larger_than_the_brdf_fits_in_its_scene():
     # and for GGX's tail the gain is real, well above that noise
     assert brdf["image_error"] - image["image_error"] > 3 * floor
     assert image["start"]["from"] == "brdf fit"
-    assert image["start"]["exponent"] == pytest.approx(brdf["exponent"])
+    assert image["start"]["exponent"] == pytest.approx(brdf["params"]["exponent"])
     (d,) = data["disagreements"]
     assert d["image_error_gain"] == pytest.approx(brdf["image_error"] - image["image_error"])
 

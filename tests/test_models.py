@@ -221,7 +221,7 @@ def test_fitting_a_model_to_its_own_preset_recovers_the_preset(preset, model, wa
     assert f["error"] < 1e-4
     for k, v in want.items():
         assert f["params"][k] == pytest.approx(v, rel=0.02), k
-        assert f[k] == f["params"][k]              # also under its own name
+        assert k not in f                          # under params only
 
 
 def test_fit_of_a_coloured_reference_is_tinted_by_its_colour():
@@ -233,7 +233,7 @@ def test_fit_of_a_coloured_reference_is_tinted_by_its_colour():
     assert np.mean(f["tint"]) == pytest.approx(1.0, rel=1e-6)
     # Walter's mapping predicts n = 2/alpha^2 - 2 = 48 for alpha 0.2
     assert f["predicted"] == {"exponent": pytest.approx(48.0)}
-    assert 0.5 < f["exponent"] / 48 < 2
+    assert 0.5 < f["params"]["exponent"] / 48 < 2
 
 
 def test_fit_refuses_models_without_a_fit():

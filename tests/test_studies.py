@@ -23,11 +23,11 @@ def test_fitted_exponent_falls_as_roughness_grows():
     refs = [resolve({"type": "roughconductor", "distribution": "ggx", "alpha": a,
                      "material": "none"}) for a in (0.05, 0.1, 0.2, 0.4)]
     fits = fit.run(fit.Config(references=tuple(refs)))["fits"]
-    n = [f["exponent"] for f in fits]
+    n = [f["params"]["exponent"] for f in fits]
     assert all(a > b for a, b in zip(n, n[1:])), n
     # and follows the mirror-lobe correspondence n = (alpha^-2 - 1)/2 within a factor 2
     for f in fits:
-        assert 0.5 < f["exponent"] / f["walter_mirror_exponent"] < 2
+        assert 0.5 < f["params"]["exponent"] / f["walter_mirror_exponent"] < 2
     # the residual grows toward grazing, where the microfacet lobe leaves the mirror
     for f in fits:
         r = f["residual"]["relative_l2"]
@@ -94,8 +94,8 @@ def test_cli_study_json_shapes(tmp_path, capsys):
     code, _ = run_cli(["study", "fit", "--max-theta", "45", "--json", str(j), "--out",
                        str(tmp_path / "f"), "ggx-0.3"], capsys)
     f = json.loads(j.read_text())["fits"][0]
-    assert code == 0 and set(f) >= {"reference", "alpha", "exponent", "specular_reflectance",
-                                    "diffuse_reflectance", "error"}
+    assert code == 0 and set(f) >= {"reference", "reference_alpha", "params", "error"}
+    assert set(f["params"]) == {"exponent", "specular_reflectance", "diffuse_reflectance"}
 
 
 @pytest.mark.parametrize("args, needle", [
@@ -421,3 +421,17 @@ def test_stability_of_oren_nayar_over_sigma_is_ok_everywhere():
                                        angles=(0.0, 60.0, 89.0)))
     assert len(d["points"]) == 3 * len(models.get("orennayar").parameter("sigma").sweep)
     assert {p["state"] for p in d["points"]} == {"ok"}
+
+
+def test_a_fit_record_keeps_its_fitted_values_under_params_only(tmp_path):
+    """A model's parameter can share a name with a record key (a Ward or microfacet
+    model's ``alpha``): the fitted values live under ``params`` only, the reference's
+    roughness under ``reference_alpha``; the figure plots each fitted parameter."""
+    from brdfkit.studies.fit_brdf import fit_one
+    rec = fit_one(resolve("ggx-0.1"), model="phong", fit_kd=True)
+    assert rec["reference_alpha"] == 0.1 and "alpha" not in rec
+    assert set(rec["params"]) == {"exponent", "specular_reflectance", "diffuse_reflectance"}
+    assert not set(rec["params"]) & set(rec)
+    files = fit.figures({"fits": [rec], "max_theta": 60.0, "references": ["ggx-0.1"]},
+                        str(tmp_path), scene="point", spp=2, res=8)
+    assert os.path.getsize(tmp_path / files["params_alpha"]) > 1000

@@ -178,7 +178,7 @@ def fit(data, out):
         models_.append(model)
         if f.get("prediction"):
             predictions.append(f"{model}: {f['prediction']}")
-        head = (f"<tr><td>{esc(f['reference'])}</td><td class='num'>{num(f['alpha'])}</td>"
+        head = (f"<tr><td>{esc(f['reference'])}</td><td class='num'>{num(f.get('reference_alpha', f.get('alpha')))}</td>"
                 f"<td>{esc(model)}</td>")
         if scened:
             head += (f"<td>{esc(f.get('space', 'brdf'))}</td>"

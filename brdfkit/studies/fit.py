@@ -238,8 +238,6 @@ def _kept_start(image_rec, brdf_rec):
     out = {**image_rec, **{k: brdf_rec[k] for k in keep if k in brdf_rec},
            "kept_brdf_fit": True,
            "image_fit_result": {k: image_rec.get(k) for k in keep}}
-    for k in (brdf_rec.get("params") or {}):
-        out[k] = brdf_rec["params"][k]
     return out
 
 
@@ -247,9 +245,20 @@ def fitted_material(fit):
     """The fitted BSDF of a fit record as a :class:`Material` (e.g. "phong fit to
     ggx-0.1"; a record without ``model`` is from before the registry: Phong's)."""
     model = fit.get("model", models.DEFAULT_FIT)
-    spec = fit.get("fitted_bsdf") or fitted_spec(model, {
-        k: fit[k] for k in ("exponent", "specular_reflectance", "diffuse_reflectance")})
+    spec = fit.get("fitted_bsdf") or fitted_spec(model, fitted_params(fit))
     return Material(f"{model} fit to {fit['reference']}", spec)
+
+
+def fitted_params(fit):
+    """A fit record's fitted parameters (``params``; a record from before it had them:
+    Phong's three at its top level)."""
+    return fit.get("params") or {k: fit[k] for k in ("exponent", "specular_reflectance",
+                                                     "diffuse_reflectance") if k in fit}
+
+
+def reference_alpha(fit):
+    """The reference's roughness of a fit record (``alpha`` in records from before)."""
+    return fit.get("reference_alpha", fit.get("alpha"))
 
 
 def _by_reference(fits):
@@ -263,7 +272,7 @@ def _by_reference(fits):
 
 
 def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
-    """The exponent against α and the residual against θi (BRDF-space fits, and the
+    """Each fitted parameter against α and the residual against θi (BRDF-space fits, and the
     image-space fits beside them), renders of each reference and its BRDF-space fit
     in ``scene``, and per image fit its reference, BRDF-space fit and image-space fit
     side by side in the fit's scene (the converged renders its image errors measured)."""
@@ -272,31 +281,38 @@ def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
     files = {}
     fits = _by_reference(data["fits"])
     image_fits = [f for f in data["fits"] if f.get("space") == "image"]
-    usable = [f for f in fits + image_fits if f["alpha"] and f.get("converged", True) and
-              "exponent" in f.get("params", f)]
-    if usable:
-        fig, ax = plots.plt.subplots(figsize=(3.6, 2.6))
-        a = np.array([f["alpha"] for f in usable])
+    usable = [f for f in fits + image_fits if reference_alpha(f) and f.get("converged", True)]
+    names = list(dict.fromkeys(k for f in usable for k in fitted_params(f)))
+    if usable and names:
+        fig, axes = plots.plt.subplots(1, len(names), figsize=(2.6 * len(names), 2.6),
+                                       squeeze=False)
+        a = np.array([reference_alpha(f) for f in usable])
         grid = np.geomspace(a.min() * 0.8, a.max() * 1.25, 50)
-        names = dict.fromkeys(f.get("model", models.DEFAULT_FIT) for f in usable)
-        for k, name in enumerate(names):
-            for space, fill in (("brdf", None), ("image", "none")):
-                mine = [f for f in usable if f.get("model", models.DEFAULT_FIT) == name and
-                        f.get("space", "brdf") == space]
-                if mine:
-                    ax.loglog([f["alpha"] for f in mine], [f["exponent"] for f in mine],
-                              "os^v"[k % 4], color=f"C{k}", mfc=fill,
-                              label=f"{name}, fitted" + (" in image space" if fill else ""))
-            spec = models.get(name).fit
-            if spec.from_roughness:
-                ax.loglog(grid, [spec.from_roughness(x)["exponent"] for x in grid], "-",
-                          lw=1, color=f"C{k}", label=spec.prediction or name)
-        ax.set_xlabel("reference α", fontsize=7)
-        ax.set_ylabel("exponent n", fontsize=7)
-        ax.legend(fontsize=5)
-        ax.tick_params(labelsize=6)
-        plots.save(fig, os.path.join(out, f"{prefix}-exponent-alpha.png"))
-        files["exponent_alpha"] = f"{prefix}-exponent-alpha.png"
+        fitted_models = list(dict.fromkeys(f.get("model", models.DEFAULT_FIT) for f in usable))
+        for ax, param in zip(axes[0], names):
+            for k, name in enumerate(fitted_models):
+                for space, fill in (("brdf", None), ("image", "none")):
+                    mine = [f for f in usable if f.get("model", models.DEFAULT_FIT) == name
+                            and f.get("space", "brdf") == space and param in fitted_params(f)]
+                    if mine:
+                        ax.plot([reference_alpha(f) for f in mine],
+                                [fitted_params(f)[param] for f in mine], "os^v"[k % 4],
+                                color=f"C{k}", mfc=fill,
+                                label=f"{name}, fitted" + (" in image space" if fill else ""))
+                spec = models.get(name).fit
+                guess = spec.from_roughness(float(grid[0])) if spec.from_roughness else {}
+                if param in guess:
+                    ax.plot(grid, [spec.from_roughness(x)[param] for x in grid], "-", lw=1,
+                            color=f"C{k}", label=spec.prediction or name)
+            ax.set_xscale("log")
+            if param == "exponent":
+                ax.set_yscale("log")
+            ax.set_xlabel("reference α", fontsize=7)
+            ax.set_ylabel(param, fontsize=7)
+            ax.tick_params(labelsize=6)
+        axes[0][0].legend(fontsize=5)
+        plots.save(fig, os.path.join(out, f"{prefix}-params-alpha.png"))
+        files["params_alpha"] = f"{prefix}-params-alpha.png"
     fig, ax = plots.plt.subplots(figsize=(3.6, 2.6))
     for k, f in enumerate(fits):
         ax.plot(f["residual"]["theta_deg"], f["residual"]["relative_l2"], "o-", ms=2.5,
@@ -371,7 +387,7 @@ def summary(data):
              "fitted (prediction)"]
     for f in data["fits"]:
         model = f.get("model", models.DEFAULT_FIT)
-        head = f"{f['reference'][:23]:<24}{str(f['alpha']):>7}  {model:<12}"
+        head = f"{f['reference'][:23]:<24}{str(reference_alpha(f)):>7}  {model:<12}"
         if scened:
             err = f.get("image_error")
             head += (f"{f.get('space', 'brdf'):<7}{os.path.basename(str(f.get('scene')))[:13]:<14}"
@@ -379,8 +395,7 @@ def summary(data):
         if not f.get("converged", True):
             lines.append(f"{head}NOT CONVERGED: {f.get('not_converged_reason')}")
             continue
-        params = f.get("params") or {k: f[k] for k in ("exponent", "specular_reflectance",
-                                                      "diffuse_reflectance")}
+        params = fitted_params(f)
         predicted = f.get("predicted") or {}
         shown = ", ".join(f"{k} {v:.4g}" + (f" ({predicted[k]:.4g})" if k in predicted else "")
                           for k, v in params.items())

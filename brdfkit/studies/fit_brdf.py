@@ -298,18 +298,19 @@ def fit_one(reference_material, max_theta=60.0, fit_kd=False, incidences=8, n_ou
         except Exception:           # parameters the plugin refuses: the fit failed anyway
             reason = reason or f"the fitted parameters are not a valid {m.name}"
     return fit_record(reference_material, m, values, tint, spec, predicted, res, reason,
-                      curve_t, residual, max_theta=max_theta, alpha=alpha,
+                      curve_t, residual, max_theta=max_theta, reference_alpha=alpha,
                       at_bound=at_bound(res.x, layout.bounds, layout.names))
 
 
 def fit_record(reference_material, model, values, tint, spec, predicted, res, reason,
                curve_t, residual, **extra):
     """The JSON record of a fit (either space): the reference, the model, its fitted
-    parameters (``params``, and each under its own name), ``tint``, the fitted BSDF,
-    the prediction from the reference's roughness, the optimiser's outcome and the
-    residual curve; ``extra`` adds or overrides keys."""
+    parameters (under ``params`` only: a model's parameter may share a name with a
+    record key, ``alpha`` say), ``tint``, the fitted BSDF, the prediction from the
+    reference's roughness, the optimiser's outcome and the residual curve; ``extra``
+    adds or overrides keys."""
     return {"reference": reference_material.name, "reference_bsdf": reference_material.spec,
-            "model": model.name, "params": values, **values, "tint": tint,
+            "model": model.name, "params": values, "tint": tint,
             "fitted_bsdf": spec, "predicted": predicted,
             "prediction": model.fit.prediction or None,
             "walter_mirror_exponent": (predicted or {}).get("exponent"),

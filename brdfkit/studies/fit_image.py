@@ -206,7 +206,7 @@ def fit_image(reference_material, scene, start=None, fit_kd=False, model=models.
         reason = reason or f"the fitted parameters are not a valid {m.name}"
     return fit_record(
         reference_material, m, values, tint, spec, predicted, res_, reason, curve_t, residual,
-        alpha=alpha, max_theta=(start or {}).get("max_theta"), space="image",
+        reference_alpha=alpha, max_theta=(start or {}).get("max_theta"), space="image",
         scene=str(scene), image_error=err,
         image_error_floor=image_error_floor(scene, reference_material, reference_spp, res,
                                             seed),
