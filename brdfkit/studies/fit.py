@@ -276,6 +276,8 @@ def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
     image-space fits beside them), renders of each reference and its BRDF-space fit
     in ``scene``, and per image fit its reference, BRDF-space fit and image-space fit
     side by side in the fit's scene (the converged renders its image errors measured)."""
+    from matplotlib.ticker import NullFormatter
+
     from .. import plots
     from ..render import render, srgb8
     files = {}
@@ -307,10 +309,13 @@ def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
             ax.set_xscale("log")
             if param == "exponent":
                 ax.set_yscale("log")
+                ax.yaxis.set_minor_formatter(NullFormatter())
+            ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xlabel("reference α", fontsize=7)
             ax.set_ylabel(param, fontsize=7)
-            ax.tick_params(labelsize=6)
+            ax.tick_params(which="both", labelsize=6)
         axes[0][0].legend(fontsize=5)
+        fig.tight_layout()
         plots.save(fig, os.path.join(out, f"{prefix}-params-alpha.png"))
         files["params_alpha"] = f"{prefix}-params-alpha.png"
     fig, ax = plots.plt.subplots(figsize=(3.6, 2.6))
