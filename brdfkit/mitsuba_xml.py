@@ -19,7 +19,7 @@ import xml.etree.ElementTree as ET
 from .errors import ParameterError
 
 TEXTURE_TYPES = {"bitmap", "checkerboard", "mesh_attribute", "volume", "srgb", "regular",
-                 "blackbody", "d65", "uniform"}
+                 "irregular", "blackbody", "d65", "uniform"}
 
 
 def _value_element(name, value):

@@ -121,3 +121,24 @@ def test_spectral_presets_use_the_spectrum_itself():
         mi.BSDFContext(), si, 0.5, mi.Point2f(0.5, 0.5))
     # Mitsuba interpolates eta and k, not F0
     np.testing.assert_allclose(np.array(w).ravel(), truth, rtol=5e-3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["phong-gold", "gold-ggx-0.2"])
+def test_the_gold_presets_render_alike_in_spectral_and_rgb_variants(name):
+    """Written into a scene (XML: the F0 spectrum as an ``irregular`` texture) and rendered
+    in llvm_ad_spectral, a gold preset has the colour of its RGB form: the red / green and
+    blue / green ratios of the lit sphere within 5 % (gold carried at red 1 in RGB: 2 %)."""
+    import mitsuba as mi
+    from brdfkit.render import render
+    if "llvm_ad_spectral" not in mi.variants():
+        pytest.skip("no llvm_ad_spectral in this Mitsuba build")
+    means = []
+    for variant in ("llvm_ad_spectral", "llvm_ad_rgb"):
+        brdfkit.set_variant(variant)
+        r = render("studio", resolve(name), spp=64, res=24, seed=2, progress=False)
+        w = r.mask[..., None]
+        means.append((r.image * w).sum(axis=(0, 1)) / w.sum())
+    (sr, sg, sb), (rr, rg, rb) = means
+    assert sr / sg == pytest.approx(rr / rg, rel=0.05)
+    assert sb / sg == pytest.approx(rb / rg, rel=0.05)
