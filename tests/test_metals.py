@@ -142,3 +142,19 @@ def test_the_gold_presets_render_alike_in_spectral_and_rgb_variants(name):
     (sr, sg, sb), (rr, rg, rb) = means
     assert sr / sg == pytest.approx(rr / rg, rel=0.05)
     assert sb / sg == pytest.approx(rb / rg, rel=0.05)
+
+
+@pytest.mark.slow
+def test_a_coloured_reference_is_not_fitted_in_a_spectral_variant():
+    """A fit's colour is an RGB tint: in a spectral variant, where a BSDF's channels are
+    sampled wavelengths, fitting gold is a clear error naming the reference (it made a
+    four-value "rgb" before); a grey reference still fits."""
+    import mitsuba as mi
+    from brdfkit.errors import ParameterError
+    from brdfkit.studies.fit_brdf import fit_one
+    if "llvm_ad_spectral" not in mi.variants():
+        pytest.skip("no llvm_ad_spectral in this Mitsuba build")
+    brdfkit.set_variant("llvm_ad_spectral")
+    with pytest.raises(ParameterError, match="reference='gold-ggx-0.2'.*RGB variant"):
+        fit_one(resolve("gold-ggx-0.2"), model="phong")
+    assert fit_one(resolve("ggx-0.1"), model="phong")["tint"] is None

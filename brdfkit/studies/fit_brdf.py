@@ -255,6 +255,11 @@ def fit_one(reference_material, max_theta=60.0, fit_kd=False, incidences=8, n_ou
     wi, wo, v, w = _directions(ref, thetas, n_out, seed)
     g_ref_c = query.evaluate(ref, wi, wo)
     g_ref = g_ref_c.mean(axis=0)
+    tint = _tint(g_ref_c, v * w)
+    if tint is not None and len(tint) != 3:
+        raise ParameterError("reference", reference_material.name,
+                             "a grey reference in a spectral variant: a fit's colour is an "
+                             "RGB tint, so fit a coloured reference in an RGB variant")
     si, wo_ = query.interaction(wi), query.directions(wo)
     weight = mi.Float((v * w).astype(np.float32))
     target = mi.Float(g_ref.astype(np.float32))
@@ -288,7 +293,6 @@ def fit_one(reference_material, max_theta=60.0, fit_kd=False, incidences=8, n_ou
                    bounds=layout.bounds, options={"maxiter": 200})
     values = {**layout.values(res.x), **held}
     reason = not_converged_reason(res, layout.x0, norm, m.name)
-    tint = _tint(g_ref_c, v * w)
     curve_t = list(np.linspace(0, 89, 18))
     residual = [float("nan")] * len(curve_t)
     spec = fitted_spec(m, values, tint)
