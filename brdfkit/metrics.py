@@ -243,6 +243,16 @@ def flip(test, ref, mask=None):
     return mean(np.asarray(err, np.float64).reshape(ref.shape[:2]), w)
 
 
+def delta_e_without_noise(raw, noise):
+    """A mean ΔE2000 with its noise floor taken out: sqrt(max(raw^2 - noise^2, 0)) (ΔE
+    is not additive; good when bias or noise dominates).
+
+    >>> delta_e_without_noise(5.0, 3.0), delta_e_without_noise(1.0, 2.0)
+    (4.0, 0.0)
+    """
+    return float(np.sqrt(max(float(raw) ** 2 - float(noise) ** 2, 0.0)))
+
+
 def denoised(test, ref, var_test, var_ref, noise_test, noise_ref, mask=None,
              delta_e_map=None):
     """The errors of ``test`` against ``ref`` with the noise of both taken out (the
@@ -273,7 +283,7 @@ def denoised(test, ref, var_test, var_ref, noise_test, noise_ref, mask=None,
                                 + np.asarray(noise_ref, np.float64), ref, mask)
     return {"relmse": max(est, 0.0), "relmse_estimate": est, "relmse_raw": mean(raw, w),
             "relmse_noise": mean(noise, w), "relmse_stderr": stderr,
-            "delta_e2000_mean": float(np.sqrt(max(de_raw ** 2 - de_noise ** 2, 0.0))),
+            "delta_e2000_mean": delta_e_without_noise(de_raw, de_noise),
             "delta_e2000_mean_raw": de_raw, "delta_e2000_noise": de_noise}
 
 

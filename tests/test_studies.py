@@ -435,3 +435,17 @@ def test_a_fit_record_keeps_its_fitted_values_under_params_only(tmp_path):
     files = fit.figures({"fits": [rec], "max_theta": 60.0, "references": ["ggx-0.1"]},
                         str(tmp_path), scene="point", spp=2, res=8)
     assert os.path.getsize(tmp_path / files["params_alpha"]) > 1000
+
+
+def test_fit_image_errors_are_given_with_the_noise_removed_too():
+    """Every fit with an image error keeps the raw value and its noise floor and adds the
+    noise-free one, sqrt(raw^2 - floor^2): the floor is the reference against a second
+    render of itself at the same spp, the noise of both images."""
+    from brdfkit.metrics import delta_e_without_noise
+    d = fit.run(fit.Config(references=(resolve("ggx-0.3"),), scene=("point",), res=16,
+                           reference_spp=32))
+    (f,) = [f for f in d["fits"] if f.get("scene")]
+    assert f["image_error_floor"] > 0
+    assert f["image_error_noise_free"] == pytest.approx(
+        delta_e_without_noise(f["image_error"], f["image_error_floor"]))
+    assert f["image_error_noise_free"] < f["image_error"]

@@ -187,7 +187,11 @@ def fit(data, out):
             rows.append(f"{head}<td class='FAIL' colspan='{3 + (1 if scened else 0)}'>not "
                         f"converged: {esc(f.get('not_converged_reason'))}</td></tr>")
             continue
-        image = (f"<td class='num'>{num(f.get('image_error'), '.2f')}</td>" if scened else "")
+        clean = f.get("image_error_noise_free")
+        image = ((f"<td class='num' title='raw {num(f.get('image_error'), DE_FMT)}, noise floor "
+                  f"{num(f.get('image_error_floor'), DE_FMT)}'>{num(clean, DE_FMT)}</td>"
+                  if clean is not None else
+                  f"<td class='num'>{num(f.get('image_error'), '.2f')}</td>") if scened else "")
         rows.append(f"{head}<td>{_fitted(f)}</td>{image}<td class='num'>{num(f['error'])}</td>"
                     f"<td class='pass'>converged</td></tr>")
     for e in data.get("errors", []):
@@ -230,7 +234,7 @@ def fit(data, out):
                  f"<p>The largest gain: {esc(worst['reference'])} in {esc(worst['scene'])}, "
                  f"{_gain_text(worst)}.</p>")
     cols = ("<th>space</th><th>scene</th>" if scened else "")
-    image_col = "<th>image error (ΔE2000)</th>" if scened else ""
+    image_col = "<th>image error (ΔE2000, noise removed)</th>" if scened else ""
     files = data.get("files") or {}
     # the study's side-by-side renders: keys "image-fit {i} {kind}" (fit.IMAGE_RENDER)
     figs = {k: v for k, v in files.items() if not str(k).startswith("image-fit ")}

@@ -12,6 +12,7 @@ import numpy as np
 from .. import models
 from ..errors import ParameterError
 from ..materials import Material
+from ..metrics import delta_e_without_noise
 from ..render import MAX_SPP, RES_RANGE
 from .base import StudyConfig, check_int, check_scene, require_lobe
 
@@ -199,6 +200,10 @@ def run(config):
                     "kept_brdf_fit": bool(rec.get("kept_brdf_fit")),
                     "image_error_floor": rec["image_error_floor"]})
             fits.append(rec)
+    for f in fits:            # the error of the object, the renders' noise taken out
+        if f.get("image_error") is not None and f.get("image_error_floor") is not None:
+            f["image_error_noise_free"] = delta_e_without_noise(f["image_error"],
+                                                                f["image_error_floor"])
     failures = list(dict.fromkeys(
         ("image-space fit" if f.get("space") == "image" else "fit") + f" to {f['reference']}"
         + (f" in {f['scene']}" if f.get("space") == "image" else "")
@@ -384,8 +389,8 @@ def failures(data):
 def summary(data):
     """Lines for the terminal, a fit each: the fitted parameters by name, the model's
     prediction from the reference's roughness where it has one, and (where a fit has a
-    scene) its space, scene and image error (mean ΔE2000); a fit that did not converge
-    says so instead of numbers."""
+    scene) its space, scene and image error (mean ΔE2000, noise removed, to 0.1); a fit
+    that did not converge says so instead of numbers."""
     scened = any(f.get("scene") for f in data["fits"])
     lines = [f"{'reference':<24}{'alpha':>7}  {'model':<12}" +
              (f"{'space':<7}{'scene':<14}{'ΔE2000':>7}  " if scened else "") +
@@ -394,9 +399,9 @@ def summary(data):
         model = f.get("model", models.DEFAULT_FIT)
         head = f"{f['reference'][:23]:<24}{str(reference_alpha(f)):>7}  {model:<12}"
         if scened:
-            err = f.get("image_error")
+            err = f.get("image_error_noise_free", f.get("image_error"))
             head += (f"{f.get('space', 'brdf'):<7}{os.path.basename(str(f.get('scene')))[:13]:<14}"
-                     f"{'-' if err is None else format(err, '.2f'):>7}  ")
+                     f"{'-' if err is None else format(err, '.1f'):>7}  ")
         if not f.get("converged", True):
             lines.append(f"{head}NOT CONVERGED: {f.get('not_converged_reason')}")
             continue
