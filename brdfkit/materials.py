@@ -21,6 +21,7 @@ import xml.etree.ElementTree as ET
 from . import models as _models
 from .errors import ParameterError
 from .models.base import RGB_VARIANTS_KEY
+from .variant import DEFAULT_VARIANT
 
 #: The key of a :class:`Material` spec holding a ``<bsdf>`` element as XML text.
 XML_KEY = "bsdf_xml"
@@ -110,7 +111,7 @@ def for_variant(spec, variant=None):
         return spec
     if variant is None:
         import mitsuba as mi
-        variant = mi.variant() or "llvm_ad_rgb"
+        variant = mi.variant() or DEFAULT_VARIANT
     out = {k: v for k, v in spec.items() if k != RGB_VARIANTS_KEY}
     if "spectral" not in variant:
         for key, value in spec[RGB_VARIANTS_KEY].items():

@@ -42,8 +42,8 @@ MODEL = Model(
                "n = 40), kd 0.5, ks 0.3"),
         Preset("blinnphong-gold", {"exponent": walter_exponent(0.2),
                                    "diffuse_reflectance": 0.0, **gold_ks()},
-               "Blinn-Phong in gold's colour: ks = Au's F0 (spectral), n = 48 (Walter's match of "
-               "alpha 0.2)"),
+               "Blinn-Phong in gold's colour: ks = Au's F0 (spectral), n = 48 "
+               "(Walter's match of alpha 0.2)"),
     ),
     fit=lobe_fit(100.0, lambda alpha: {"exponent": walter_exponent(alpha)},
                  "n = 2/alpha^2 - 2 (Walter et al. 2007)"),

@@ -12,8 +12,8 @@ Why brdfkit does not let Mitsuba convert.  In RGB variants Mitsuba's conductors
 turn eta and k into RGB first and evaluate Fresnel on those: gold's F0 comes out
 (0.967, 0.802, 0.324), 5 % below its spectral value in red and blue.
 
-How the presets carry it (:func:`rgb_spec` overrides, see
-:data:`brdfkit.materials.RGB_VARIANTS_KEY`):
+How the presets carry it (overrides under :data:`.base.RGB_VARIANTS_KEY`, applied by
+:func:`brdfkit.materials.for_variant`):
 
 * spectral variants use the spectra themselves: ``material="Au"`` for the
   conductors, the F0 spectrum (:func:`f0_texture`) for the empirical lobes;
@@ -32,9 +32,14 @@ References: Mitsuba 3, ``src/bsdfs/conductor.cpp`` and ``resources/data/ior``;
 CIE 15:2004 (1931 observer, D65); IEC 61966-2-1 (sRGB).
 """
 
+import functools
 import importlib.util
 import math
 import os
+
+import numpy as np
+
+from .base import rgb
 
 METALS = ("Au", "Cu", "Al")
 
@@ -106,23 +111,16 @@ def _read_spd(path):
     return rows
 
 
-def _interp(x, xs, ys):
-    if x <= xs[0]:
-        return ys[0]
-    for i in range(1, len(xs)):
-        if x <= xs[i]:
-            t = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-            return ys[i - 1] + t * (ys[i] - ys[i - 1])
-    return ys[-1]
-
-
+@functools.lru_cache(maxsize=None)
 def f0_spectrum(metal):
     """``(wavelengths in nm, F0)``: the metal's Fresnel reflectance at normal
-    incidence at the wavelengths of Mitsuba's eta data (k interpolated to them)."""
-    eta = _read_spd(os.path.join(_ior_dir(), f"{metal}.eta.spd"))
-    k = _read_spd(os.path.join(_ior_dir(), f"{metal}.k.spd"))
-    kw, kv = [w for w, _ in k], [v for _, v in k]
-    return [w for w, _ in eta], [fresnel_f0(n, _interp(w, kw, kv)) for w, n in eta]
+    incidence at the wavelengths of Mitsuba's eta data (k interpolated to them); read
+    once per process."""
+    eta = np.array(_read_spd(os.path.join(_ior_dir(), f"{metal}.eta.spd")))
+    k = np.array(_read_spd(os.path.join(_ior_dir(), f"{metal}.k.spd")))
+    wl = eta[:, 0]
+    f0 = fresnel_f0(eta[:, 1], np.interp(wl, k[:, 0], k[:, 1]))
+    return tuple(float(w) for w in wl), tuple(float(v) for v in f0)
 
 
 def f0_texture(metal):
@@ -132,13 +130,9 @@ def f0_texture(metal):
             "values": ", ".join(f"{x:.5f}" for x in v)}
 
 
-def rgb_value(values):
-    return {"type": "rgb", "value": [float(v) for v in values]}
-
-
 def conductor_rgb(metal):
     """The RGB-variant overrides of a ``roughconductor`` with ``material=metal``:
     Mitsuba's RGB eta and the k giving :data:`F0_RGB` per channel."""
     eta = ETA_RGB[metal]
     k = [k_for(e, f) for e, f in zip(eta, F0_RGB[metal])]
-    return {"material": None, "eta": rgb_value(eta), "k": rgb_value(k)}
+    return {"material": None, "eta": rgb(*eta), "k": rgb(*k)}

@@ -472,7 +472,7 @@ def fitted_params(fit, bsdf=None):
     return text + (f'<br><span class="warn">{"; ".join(notes)}</span>' if notes else "")
 
 
-def _pair_slug(doc, name):
+def _pair_slug(name):
     return "p-" + folder_name(str(name))
 
 
@@ -495,7 +495,7 @@ def _pairs(doc):
         else:
             cells = f'<td>{fitted_params(p.get("fit"), p.get("bsdf"))}</td>' + "".join(
                 _de_cell((p.get("renders") or {}).get(s)) for s in scenes)
-        rows.append(f'<tr><th><a href="#{esc(_pair_slug(doc, p.get("name")))}">'
+        rows.append(f'<tr><th><a href="#{esc(_pair_slug(p.get("name")))}">'
                     f'{esc(p.get("model"))}</a></th><td>{_link(doc, p.get("reference"))}</td>'
                     f'{cells}</tr>')
     for m in declared:
@@ -527,7 +527,7 @@ def _pair_sections(doc):
         if not isinstance(p, dict) or not p.get("renders"):
             continue
         bsdf = esc(json.dumps(p.get("bsdf"), default=str))
-        out.append(f'<h3 id="{esc(_pair_slug(doc, p.get("name")))}">{esc(p.get("name"))}'
+        out.append(f'<h3 id="{esc(_pair_slug(p.get("name")))}">{esc(p.get("name"))}'
                    f'</h3><p>{fitted_params(p.get("fit"), p.get("bsdf"))}<br>'
                    f'<code>{bsdf}</code></p>' +
                    _guard("renders of " + str(p.get("name")), lambda p=p: _renders_table(doc, p)))

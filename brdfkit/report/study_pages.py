@@ -6,6 +6,7 @@ report folder.  The studies (:mod:`brdfkit.studies`) compute; the report owns ev
 page, so no study imports :mod:`brdfkit.report`.
 """
 
+from ..studies.fit import fitted_params, reference_alpha
 from .markup import DE_FMT, esc, figures_html, num
 
 
@@ -158,8 +159,7 @@ def _fitted(f):
     """The fitted parameters by name, each with the model's prediction from the
     reference's roughness where it has one (a record from before the registry has
     Phong's three at its top level)."""
-    params = f.get("params") or {k: f.get(k) for k in ("exponent", "specular_reflectance",
-                                                      "diffuse_reflectance")}
+    params = fitted_params(f)
     predicted = f.get("predicted") or ({"exponent": f["walter_mirror_exponent"]}
                                        if f.get("walter_mirror_exponent") else {})
     parts = [f"{esc(k)} {num(v, '.4g')}" + (f" ({num(predicted[k], '.4g')})"
@@ -178,8 +178,8 @@ def fit(data, out):
         models_.append(model)
         if f.get("prediction"):
             predictions.append(f"{model}: {f['prediction']}")
-        head = (f"<tr><td>{esc(f['reference'])}</td><td class='num'>{num(f.get('reference_alpha', f.get('alpha')))}</td>"
-                f"<td>{esc(model)}</td>")
+        head = (f"<tr><td>{esc(f['reference'])}</td>"
+                f"<td class='num'>{num(reference_alpha(f))}</td><td>{esc(model)}</td>")
         if scened:
             head += (f"<td>{esc(f.get('space', 'brdf'))}</td>"
                      f"<td>{esc(f.get('scene') or '–')}</td>")
