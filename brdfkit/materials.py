@@ -227,7 +227,7 @@ def resolve(text, base_dir=None):
     Traceback (most recent call last):
     ...
     brdfkit.errors.ParameterError: material='no-such-thing' is not allowed: material must be \
-a catalog name (lambert, orennayar-0.3, ..., roughplastic), the name of a registered Mitsuba \
+a catalog name (lambert, orennayar-0.3, ...), the name of a registered Mitsuba \
 BSDF plugin (e.g. phong, roughconductor, or one your --import file registers), an inline \
 JSON dict with a "type", or an XML file with a <bsdf> (FILE.xml, or FILE.xml#id to pick one \
 of several)

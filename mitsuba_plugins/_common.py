@@ -8,6 +8,8 @@ import drjit as dr
 import numpy as np
 import mitsuba as mi
 
+from ._lobes import cos_power  # noqa: F401  (re-exported: plugins import it from here)
+
 
 class PluginParameterError(ValueError):
     """A plugin parameter outside its allowed range, raised at load time or by
@@ -225,120 +227,12 @@ def check_exponent(plugin, value):
     return check_stored_float(plugin, "exponent", value, exponent_rule())
 
 
-def cos_power(one_minus_cos, n):
-    """max(0, cos)^n from d = 1 - cos, accurate for sharp lobes and never NaN.
-
-    Directions within a lobe of exponent n lie about 1/sqrt(n) from its axis,
-    where float32 ``dot(a, b)`` has lost most digits of 1 - cos; callers pass
-    d = |a - b|^2 / 2 instead, which keeps them.  (1 - d)^n is evaluated as
-    exp(n log1p(-d)), with a series for small d.  Directions at or beyond 90
-    degrees from the axis give 0 for every n (so the value matches the lobe's
-    sampling density, which covers only that hemisphere).  No NaN for d in
-    [0, 2] and n >= 0: the log's argument is guarded before use, since
-    ``dr.maximum(NaN, 0)`` is NaN in Dr.Jit 1.5.
-    """
-    inside = one_minus_cos < 1
-    d = dr.select(inside, one_minus_cos, 0.0)
-    series = -d * (1 + d * (0.5 + d * (1 / 3 + d * 0.25)))
-    log1m = dr.select(d < 1e-2, series, dr.log(dr.maximum(1 - d, 1e-30)))
-    return dr.select(inside, dr.exp(n * log1m), 0.0)
-
-
 def channel_mean(spectrum):
     """Mean over colour channels (or wavelengths) of a Spectrum, as a Float."""
     total = spectrum[0]
     for c in range(1, len(spectrum)):
         total = total + spectrum[c]
     return total / len(spectrum)
-
-
-_BASES = {}
-
-
-def bsdf_base():
-    """The current variant's ``mi.BSDF`` with what both plugins share.
-
-    * ``eval``, ``pdf`` and ``eval_pdf`` derived from a plugin's one helper
-      ``_eval_pdf(ctx, si, wo, active) -> (f cos, pdf)``, so that hemisphere masking
-      and component selection live in one place;
-    * ``parameters_changed``: a plugin lists its traversed textures (``_TEXTURES``)
-      and floats (``_FLOATS``), name -> attribute, and checks them in ``_check``;
-      :meth:`_settle` runs that check at load and after every ``params.update()``,
-      and when it fails it puts the previous values back before raising.
-
-    (nanobind types take one base, so this is a per-variant base class, not a mixin.)
-    """
-    variant = mi.variant()
-    if variant not in _BASES:
-        class EvalPdfBSDF(mi.BSDF):
-            _PLUGIN, _TEXTURES, _FLOATS = "", {}, {}
-
-            def eval(self, ctx, si, wo, active=True):
-                return self._eval_pdf(ctx, si, mi.Vector3f(wo), active)[0]
-
-            def pdf(self, ctx, si, wo, active=True):
-                return self._eval_pdf(ctx, si, mi.Vector3f(wo), active)[1]
-
-            def eval_pdf(self, ctx, si, wo, active=True):
-                return self._eval_pdf(ctx, si, mi.Vector3f(wo), active)
-
-            def parameters_changed(self, keys=[]):
-                names = [k for k in {**self._TEXTURES, **self._FLOATS} if k in keys]
-                self._settle(names if keys else None)
-
-            def _settle(self, names=None, load=False):
-                """Check the parameters ``names`` (default: all) as now stored, with
-                the others as last accepted.  If ``_check`` raises, restore every one
-                of ``names`` and raise naming the value kept; else warn what
-                ``_check`` returned and remember the values."""
-                names = list({**self._TEXTURES, **self._FLOATS}) if names is None else names
-                if not names:
-                    return
-                fresh = {n: texture_range(getattr(self, a)) for n, a in self._TEXTURES.items()
-                         if n in names}
-                fresh.update({n: scalar_of(getattr(self, a)) for n, a in self._FLOATS.items()
-                              if n in names})
-                values = {**getattr(self, "_accepted", {}), **fresh}
-                try:
-                    messages = self._check(values)
-                except PluginParameterError as exc:
-                    if load:
-                        raise
-                    for n in names:
-                        self._roll_back(n)
-                    raise PluginParameterError(exc.plugin, exc.name, exc.value, exc.allowed,
-                                               kept=self._kept(exc.name)) from None
-                for message in messages:
-                    warn_energy(self._PLUGIN, message)
-                self._accepted = values
-                self._saved = getattr(self, "_saved", {})
-                for n in names:
-                    if n in self._TEXTURES:
-                        self._saved[n] = snapshot(getattr(self, self._TEXTURES[n]))
-                    else:
-                        self._saved[n] = _keep(getattr(self, self._FLOATS[n]))
-                self._make_opaque()
-
-            def _roll_back(self, name):
-                if name in self._TEXTURES:
-                    restore(getattr(self, self._TEXTURES[name]), self._saved[name])
-                else:
-                    mi.set_property(getattr(self, self._FLOATS[name]), self._saved[name])
-                    self._make_opaque()
-
-            def _make_opaque(self):
-                # A value set through mi.traverse arrives as a literal; keep it a
-                # variable so that the kernels need not be compiled again.
-                if _jit():
-                    for a in self._FLOATS.values():
-                        dr.make_opaque(getattr(self, a))
-
-            def _kept(self, name):
-                value = self._accepted[name]
-                return value if name in self._FLOATS else describe_range(*value)
-
-        _BASES[variant] = EvalPdfBSDF
-    return _BASES[variant]
 
 
 def sample_weight(value, pdf):
@@ -381,3 +275,27 @@ def hemisphere_pdf(sampling, wo):
     if sampling == "cosine":
         return mi.warp.square_to_cosine_hemisphere_pdf(wo)
     return mi.Float(dr.inv_two_pi)
+
+
+ROUGHNESS_RANGE = (1e-3, 1e3)
+
+
+def roughness_check(name):
+    """``check(plugin, value) -> float`` of a microfacet roughness called ``name``: a
+    float in :data:`ROUGHNESS_RANGE` (below 1e-3 the lobe is a mirror that float32
+    directions cannot resolve; above 1e3 it is flat to float precision)."""
+    lo, hi = ROUGHNESS_RANGE
+    rule = f"a float in [{lo:g}, {hi:g}]"
+
+    def check(plugin, value):
+        v = check_stored_float(plugin, name, value, rule)
+        if not lo <= v <= hi:
+            raise PluginParameterError(plugin, name, value, rule)
+        return v
+    return check
+
+
+def exponent_check(name):
+    """``check(plugin, value) -> float`` of a cos-power exponent called ``name`` (the rule
+    of :func:`check_exponent`)."""
+    return lambda plugin, value: check_stored_float(plugin, name, value, exponent_rule())

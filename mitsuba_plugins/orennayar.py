@@ -72,10 +72,10 @@ import math
 import drjit as dr
 import mitsuba as mi
 
-from ._common import (PluginParameterError, bsdf_base, check_range, check_stored_float,
-                      choice, get_reflectance, hemisphere_direction, hemisphere_pdf,
-                      sample_record, stored_code, stored_float, stored_rule, value_of)
+from ._bases import FloatParam, hemisphere_base
+from ._common import PluginParameterError, check_stored_float, stored_rule, value_of
 
+NAME = "orennayar"
 VARIANT = mi.variant()
 
 FORMS = ("fujii", "qualitative")
@@ -126,58 +126,33 @@ def fujii_coefficients(sigma):
     return a, ratio * a
 
 
-class OrenNayar(bsdf_base()):
+class OrenNayar(hemisphere_base()):
     """Oren-Nayar BSDF (Fujii's or the qualitative form); see the module docstring."""
 
-    _PLUGIN = "orennayar"
-    _TEXTURES = {"reflectance": "m_reflectance"}
-    _FLOATS = {"sigma": "m_sigma"}
+    _PLUGIN = NAME
+    _FLOATS = {"sigma": FloatParam("m_sigma", 0.3, check_sigma)}
+    _CHOICES = {"form": (FORMS, "fujii"), "sampling": (SAMPLINGS, "cosine")}
 
-    def __init__(self, props):
-        super().__init__(props)
-        self.m_reflectance = get_reflectance(props, "orennayar", "reflectance", 0.5)
-        self.m_form = choice(props, "orennayar", "form", FORMS, "fujii")
-        self.m_sampling = choice(props, "orennayar", "sampling", SAMPLINGS, "cosine")
-        self.m_form_code = stored_code(FORMS.index(self.m_form))
-        self.m_sampling_code = stored_code(SAMPLINGS.index(self.m_sampling))
+    def _load(self, props):
+        """As the base reads parameters, with ``sigma_prime`` in place of ``sigma``."""
         self.m_prime = "sigma_prime" in props
-        if self.m_prime:
-            if "sigma" in props:
-                raise PluginParameterError("orennayar", "sigma_prime", props["sigma_prime"],
-                                           "either sigma or sigma_prime, not both")
-            if self.m_form != "fujii":
-                raise PluginParameterError("orennayar", "sigma_prime", props["sigma_prime"],
-                                           "used with form='fujii' only (Fujii's sigma')")
-            self._FLOATS = {"sigma_prime": "m_sigma"}
-            self.m_sigma = stored_float(check_sigma_prime("orennayar", props["sigma_prime"]))
-        else:
-            self.m_sigma = stored_float(check_sigma("orennayar", props.get("sigma", 0.3)))
-        self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
-        self.m_components = [self.m_flags]
-        self._settle(load=True)
+        if not self.m_prime:
+            return super()._load(props)
+        if "sigma" in props:
+            raise PluginParameterError(NAME, "sigma_prime", props["sigma_prime"],
+                                       "either sigma or sigma_prime, not both")
+        if props.get("form", "fujii") != "fujii":
+            raise PluginParameterError(NAME, "sigma_prime", props["sigma_prime"],
+                                       "used with form='fujii' only (Fujii's sigma')")
+        self._FLOATS = {"sigma_prime": FloatParam("m_sigma", None, check_sigma_prime)}
+        super()._load(props)
 
-    @property
-    def form(self):
-        """The form's name (``mi.traverse`` holds its index in FORMS)."""
-        return self.m_form
-
-    @property
-    def sampling(self):
-        """The sampling strategy's name (``mi.traverse`` holds its index in SAMPLINGS)."""
-        return self.m_sampling
-
-    def _check(self, values):
-        """Raise for a bad parameter; return the warnings to issue."""
-        lo, hi = values["reflectance"]
-        check_range("orennayar", "reflectance", lo, hi)
-        if self.m_prime:
-            check_sigma_prime("orennayar", values["sigma_prime"])
-        else:
-            sigma = check_sigma("orennayar", values["sigma"])
+    def _energy(self, values):
+        hi = values["reflectance"][1]
         if self.m_form == "fujii":
             factor = 1.0
         else:
-            a, b = qualitative_coefficients(sigma)
+            a, b = qualitative_coefficients(values["sigma"])
             factor = a + b / 2                   # the albedo per unit rho at grazing
         top = max(hi) * factor
         if top > 1 + 1e-6:
@@ -192,43 +167,17 @@ class OrenNayar(bsdf_base()):
         return (fujii_coefficients if self.m_form == "fujii" else
                 qualitative_coefficients)(sigma)
 
-    def _eval_pdf(self, ctx, si, wo, active):
-        """(f cos(theta_o), pdf) with the hemisphere masking every method shares."""
-        cos_i, cos_o = mi.Frame3f.cos_theta(si.wi), mi.Frame3f.cos_theta(wo)
-        active = active & (cos_i > 0) & (cos_o > 0)
-        if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection, 0):
-            active = active & False
+    def _shape(self, si, wo, cos_i, cos_o, active):
+        """A cos(theta_o) + B s/t cos(theta_o) (the form's t and clamping)."""
         a, b = self._coefficients()
         s = dr.dot(si.wi, wo) - cos_i * cos_o
         t = dr.maximum(cos_i, cos_o)
         if self.m_form == "fujii":
             # s/t cos_o with t = 1 for s <= 0; cos_o/t <= 1 keeps it bounded at grazing
             ratio = dr.select(s > 0, cos_o / dr.select(active & (t > 0), t, 1.0), cos_o)
-            shape = a * cos_o + b * s * ratio
-        else:
-            ratio = cos_o / dr.select(active & (t > 0), t, 1.0)
-            shape = a * cos_o + b * dr.maximum(s, 0.0) * ratio
-        value = self.m_reflectance.eval(si, active) * dr.inv_pi * shape
-        pdf = hemisphere_pdf(self.m_sampling, wo)
-        return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
+            return a * cos_o + b * s * ratio
+        ratio = cos_o / dr.select(active & (t > 0), t, 1.0)
+        return a * cos_o + b * dr.maximum(s, 0.0) * ratio
 
-    def sample(self, ctx, si, sample1, sample2, active=True):
-        sample2 = mi.Point2f(sample2)            # as Mitsuba's bindings accept lists
-        wo = hemisphere_direction(self.m_sampling, sample2)
-        return sample_record(wo, *self._eval_pdf(ctx, si, wo, active))
 
-    def eval_diffuse_reflectance(self, si, active=True):
-        return self.m_reflectance.eval(si, active)
-
-    def traverse(self, callback):
-        callback.put("reflectance", self.m_reflectance, mi.ParamFlags.Differentiable)
-        callback.put("sigma_prime" if self.m_prime else "sigma", self.m_sigma,
-                     mi.ParamFlags.Differentiable)
-        fixed = mi.ParamFlags.ReadOnly | mi.ParamFlags.NonDifferentiable
-        callback.put("form", self.m_form_code, fixed)
-        callback.put("sampling", self.m_sampling_code, fixed)
-
-    def to_string(self):
-        return (f"OrenNayar[\n  form = {self.m_form},\n  sampling = {self.m_sampling},\n"
-                f"  {'sigma_prime' if self.m_prime else 'sigma'} = {value_of(self.m_sigma)},\n"
-                f"  reflectance = {self.m_reflectance}\n]")
+BSDF = OrenNayar

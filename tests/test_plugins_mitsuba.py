@@ -240,7 +240,13 @@ def test_lambert_passes_the_finite_check():
 def test_register_is_idempotent_and_needs_a_variant():
     import mitsuba_plugins
     assert mitsuba_plugins.register() == mitsuba_plugins.register() == \
-        ["lambert", "phong", "blinnphong", "orennayar"]
+        list(mitsuba_plugins.PLUGINS)
+    # found by their modules: every public module of the package, the original four first
+    import pkgutil
+    modules = {m.name for m in pkgutil.iter_modules(mitsuba_plugins.__path__)
+               if not m.name.startswith("_")}
+    assert set(mitsuba_plugins.PLUGINS) == modules
+    assert mitsuba_plugins.PLUGINS[:4] == ("lambert", "phong", "blinnphong", "orennayar")
 
 
 def _reference_values():

@@ -177,9 +177,11 @@ def test_an_empty_settings_table_is_the_reports_defaults():
     assert [r.name for r in f.references] == ["ggx-0.3", "ggx-0.1"]
     assert (f.max_theta, f.fit_kd, f.model, f.seed) == (60.0, False, "phong", 3)
     f = fit.Config.from_settings({}, [resolve("lambert")], 0)        # no microfacet: catalog's
+    from brdfkit import models
     from brdfkit.materials import CATALOG
     assert [r.name for r in f.references] == [n for n, (spec, _) in CATALOG.items()
-                                              if spec["type"] == "roughconductor"]
+                                              if models.is_microfacet(spec)]
+    assert {r.spec["type"] for r in f.references} == {"roughconductor", "cooktorrance"}
 
 
 def test_settings_are_converted_to_the_fields_types():

@@ -1,26 +1,29 @@
 """The model registry: what each reflectance model is, in one entry.
 
 An entry (:class:`~.base.Model`, one module each: :mod:`.lambert`,
-:mod:`.orennayar`, :mod:`.phong`, :mod:`.blinnphong`, :mod:`.mitsuba_builtin`)
+:mod:`.orennayar`, :mod:`.phong`, :mod:`.blinnphong`, :mod:`.ward`,
+:mod:`.ashikhminshirley`, :mod:`.cooktorrance`, :mod:`.mitsuba_builtin`)
 says everything brdfkit asks of a model: its plugin, family (empirical /
 physically based) and lobe (diffuse / mirror-lobe / half-vector / microfacet);
 its parameters with types, ranges and sweep axes; its sampling strategies; its
 stability sweeps; its catalog presets; how to fit it; how its albedo relates to
 its parameters.  The catalog (:mod:`brdfkit.materials`), the XML writer and the
 studies ask the registry and never name a model.  Adding a model is a plugin
-module, an entry here (:func:`register`, or a module listed in ``_ENTRIES``) and
-its tests.
+module, an entry here (a module of this package with ``MODEL``, found by its name;
+or :func:`register` from elsewhere) and its physics tests.
 
 >>> get("blinnphong").lobe
 'half-vector'
 >>> [m.name for m in models(family="physically based")]
-['orennayar', 'roughconductor', 'roughplastic']
+['orennayar', 'roughconductor', 'roughplastic', 'cooktorrance']
 >>> model_of({"type": "roughconductor", "alpha": 0.2}).name
 'roughconductor'
 >>> model_of({"type": "conductor"}) is None
 True
 """
 
+import importlib
+import pkgutil
 import xml.etree.ElementTree as ET
 
 from ..errors import ParameterError
@@ -50,9 +53,22 @@ def register(model):
     return model
 
 
+def _discovered():
+    """The entries of this package's other modules (``MODEL`` or ``MODELS``), in module
+    name order: a new model is a new module here, and nothing else to edit."""
+    known = {"base", "metals", "lambert", "orennayar", "mitsuba_builtin", "phong",
+             "blinnphong"}
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda i: i.name):
+        if info.name not in known and not info.name.startswith("_"):
+            module = importlib.import_module(f"{__name__}.{info.name}")
+            yield from getattr(module, "MODELS", (getattr(module, "MODEL", None),))
+
+
+# the first entries in the order the catalog has always listed them, then the rest
 for _m in (lambert.MODEL, orennayar.MODEL, mitsuba_builtin.DIFFUSE, phong.MODEL,
-           blinnphong.MODEL, *mitsuba_builtin.MODELS[1:]):
-    register(_m)
+           blinnphong.MODEL, *mitsuba_builtin.MODELS[1:], *_discovered()):
+    if _m is not None:
+        register(_m)
 
 
 def get(name):

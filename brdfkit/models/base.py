@@ -37,6 +37,9 @@ class Parameter:
     high: Optional[float] = None
     choices: tuple = ()
     sweep: tuple = ()
+    #: The parameter this one is given instead of (``sigma_prime`` for ``sigma``,
+    #: ``alpha_u`` for ``alpha``): the plugin then takes and traverses this one.
+    instead_of: str = ""
 
     @property
     def is_number(self):

@@ -71,7 +71,8 @@ MODEL = Model(
                   "(radians)", low=0.0, high=3.4e38,
                   sweep=(0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0, 1.5)),
         Parameter("sigma_prime", "float", 0.0, "Fujii's sigma' = B/A itself (fujii form, "
-                  "instead of sigma; sigma reaches only sigma' < 0.9)", low=0.0, high=1.0),
+                  "instead of sigma; sigma reaches only sigma' < 0.9)", low=0.0, high=1.0,
+                  instead_of="sigma"),
         Parameter("form", "string", "fujii", "the model's form",
                   choices=("fujii", "qualitative")),
         Parameter("sampling", "string", "cosine", "the sampling strategy",
