@@ -151,6 +151,23 @@ def difference_image(err, mask=None, label=None, scale=DELTA_E_SCALE, legend=Tru
     return np.asarray(canvas)
 
 
+def png_text(srgb8):
+    """An sRGB8 image (H, W, 3) as base64 PNG text (to keep in a study's JSON data)."""
+    import base64
+    import io
+    buf = io.BytesIO()
+    plt.imsave(buf, np.asarray(srgb8, dtype=np.uint8), format="png")
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def from_png_text(text):
+    """The sRGB8 image (H, W, 3) of :func:`png_text`."""
+    import base64
+    import io
+    img = plt.imread(io.BytesIO(base64.b64decode(text)), format="png")
+    return (np.clip(img[..., :3], 0, 1) * 255 + 0.5).astype(np.uint8)
+
+
 def save_image(rgb, path):
     """Write an 8-bit RGB array as a PNG, atomically."""
     from PIL import Image

@@ -95,17 +95,19 @@ def test_a_material_that_is_its_own_reference_is_not_compared():
 
 def test_the_default_spec_fits_empirical_models_to_physical_references(monkeypatch):
     """The shipped spec compares no preset with anything (like with like): its pairs are
-    Lambert, Phong and Blinn-Phong fitted to Oren-Nayar, grey GGX and Beckmann, and gold,
-    each rendered in every scene against the reference's converged render."""
+    Lambert, Phong, Blinn-Phong and Ngan et al.'s Ward, Ashikhmin-Shirley and
+    Cook-Torrance fitted to Oren-Nayar, grey GGX and Beckmann, and gold, each rendered in
+    every scene against the reference's converged render."""
     monkeypatch.setattr(report_spec, "_defaults", SHIPPED_DEFAULTS)
     spec = load_spec()
     assert all(v is None for v in names(spec).values())
-    assert spec["pairs"]["models"] == ["lambert", "phong", "blinnphong"]
+    assert spec["pairs"]["models"] == ["lambert", "phong", "blinnphong", "ward",
+                                       "ashikhminshirley", "cooktorrance"]
     refs = [m.name for m in spec["pairs"]["references"]]
     assert refs == ["orennayar-0.3", "ggx-0.1", "beckmann-0.3", "gold-ggx-0.2"]
     job_list = report_jobs.plan(spec)
     fits = by_kind(job_list, "fit")
-    assert len(fits) == 12 and len(by_kind(job_list, "pair")) == 12 * len(spec["scenes"])
+    assert len(fits) == 24 and len(by_kind(job_list, "pair")) == 24 * len(spec["scenes"])
     assert len(by_kind(job_list, "reference")) == 4 * len(spec["scenes"])
     assert all(j["deps"] == [] for j in by_kind(job_list, "render"))
 

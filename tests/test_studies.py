@@ -434,9 +434,32 @@ def test_a_fit_record_keeps_its_fitted_values_under_params_only(tmp_path):
     assert rec["reference_alpha"] == 0.1 and "alpha" not in rec
     assert set(rec["params"]) == {"exponent", "specular_reflectance", "diffuse_reflectance"}
     assert not set(rec["params"]) & set(rec)
-    files = fit.figures({"fits": [rec], "max_theta": 60.0, "references": ["ggx-0.1"]},
-                        str(tmp_path), scene="point", spp=2, res=8)
+    data = {"fits": [rec], "max_theta": 60.0, "references": ["ggx-0.1"]}
+    data["renders"] = fit.renders(data, scene="point", spp=2, res=8)
+    files = fit.figures(data, str(tmp_path))
     assert os.path.getsize(tmp_path / files["params_alpha"]) > 1000
+
+
+def test_the_fit_figures_are_drawn_from_the_data_alone(tmp_path, monkeypatch):
+    """Computing is split from drawing: ``run`` keeps the renders in its data (PNG text),
+    ``figures`` draws from that data with rendering switched off, and the panel shows
+    what was rendered."""
+    import json
+
+    import brdfkit.render
+    from brdfkit import plots
+    d = fit.run(fit.Config(references=(resolve("ggx-0.3"),), scene=("point",), res=8,
+                           reference_spp=4))
+    d = json.loads(json.dumps(d))                  # as results.json keeps it
+    assert [r["label"] for r in d["renders"]["panel"]] == ["ggx-0.3", "phong fit to ggx-0.3"]
+    first = plots.from_png_text(d["renders"]["panel"][0]["png"])
+    assert first.shape == (96, 96, 3) and first.max() > 100       # the lit sphere
+
+    def no_render(*a, **k):
+        raise AssertionError("figures rendered")
+    monkeypatch.setattr(brdfkit.render, "render", no_render)
+    files = fit.figures(d, str(tmp_path))
+    assert os.path.getsize(tmp_path / files["renders"]) > 1000
 
 
 def test_fit_image_errors_are_given_with_the_noise_removed_too():

@@ -86,8 +86,9 @@ def models(family=None, lobe=None):
             if (family is None or m.family == family) and (lobe is None or m.lobe == lobe)]
 
 
-def fittable(family="empirical"):
-    """Models of ``family`` with a fit description (``brdfkit study fit --model``)."""
+def fittable(family=None):
+    """Models (of ``family``, if given) with a fit description: what ``brdfkit study fit
+    --model`` and a spec's ``[pairs] models`` accept."""
     return [m for m in models(family) if m.fit is not None]
 
 

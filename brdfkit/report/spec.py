@@ -102,8 +102,8 @@ building the study's configuration against the spec's materials): a bad value is
 spec error naming ``studies.NAME.key``.  A study's settings go into its job's hash:
 a changed setting recomputes the study.
 
-``[pairs]`` is how a report compares like with like: each of ``models`` (empirical
-models with a fit description in the registry) is fitted in BRDF space
+``[pairs]`` is how a report compares like with like: each of ``models`` (models with
+a fit description in the registry) is fitted in BRDF space
 (:func:`brdfkit.studies.fit_brdf.fit_one`: cos-weighted L2 of f cos(theta_o) over
 incidences 0 to ``max_theta``; ``fit_kd`` frees the diffuse term) to each of
 ``references``, and the fitted material, named ``"MODEL fitted to REFERENCE"``, is

@@ -209,13 +209,44 @@ def run(config):
         + (f" in {f['scene']}" if f.get("space") == "image" else "")
         + f" did not converge: {f['not_converged_reason']}"
         for f in fits if not f["converged"]))
-    return {"fits": fits, "max_theta": max_theta, "fit_kd": fit_kd, "space": config.space,
+    data = {"fits": fits, "max_theta": max_theta, "fit_kd": fit_kd, "space": config.space,
             "seed": seed,
             "scenes": [str(s) for s in scenes_],
             "image_fit": {"spp": config.spp, "res": config.res,
                           "iterations": config.iterations,
                           "reference_spp": config.reference_spp},
             "disagreements": disagreements, "failures": failures, "errors": errors}
+    try:
+        data["renders"] = renders(data)
+    except Exception as exc:             # the figures then go without renders
+        errors.append({"material": "(renders)", "space": "brdf", "scene": RENDER_SCENE,
+                       "error": f"{type(exc).__name__}: {exc}"})
+    return data
+
+
+#: Where :func:`renders` shows each reference beside its BRDF-space fit.
+RENDER_SCENE, RENDER_SPP, RENDER_RES = "point", 64, 96
+
+
+def renders(data, scene=RENDER_SCENE, spp=RENDER_SPP, res=RENDER_RES):
+    """The images the figures show, computed here so that :func:`figures` only draws:
+    ``{"panel": [{"label", "png"}], "image_fits": {IMAGE_RENDER key: png}}``, each image
+    an sRGB8 PNG as base64 text (:func:`brdfkit.plots.png_text`).  ``panel``: each
+    converged BRDF-space fit's reference and fit in ``scene``; ``image_fits``: per image
+    fit its reference, BRDF-space fit and image-space fit in its scene, at its
+    resolution (the converged renders its image errors measured)."""
+    from ..plots import png_text
+    from ..render import render, srgb8
+    panel = []
+    for f in (f for f in _by_reference(data["fits"]) if f.get("converged", True)):
+        for m in (Material(f["reference"], f["reference_bsdf"]), fitted_material(f)):
+            image = render(scene, m, spp=spp, res=res, seed=data.get("seed", 0),
+                           progress=False).image
+            panel.append({"label": m.name, "png": png_text(srgb8(image))})
+    image_fits = [f for f in data["fits"] if f.get("space") == "image"]
+    return {"scene": scene, "spp": spp, "res": res, "panel": panel,
+            "image_fits": {k: png_text(srgb8(img))
+                           for k, img in _image_fit_images(data, image_fits).items()}}
 
 
 #: A gain of the image fit over its BRDF-space start counts when it exceeds this many
@@ -276,15 +307,14 @@ def _by_reference(fits):
     return list(out.values())
 
 
-def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
+def figures(data, out, prefix="fit"):
     """Each fitted parameter against α and the residual against θi (BRDF-space fits, and the
-    image-space fits beside them), renders of each reference and its BRDF-space fit
-    in ``scene``, and per image fit its reference, BRDF-space fit and image-space fit
-    side by side in the fit's scene (the converged renders its image errors measured)."""
+    image-space fits beside them), the renders :func:`renders` made (each reference beside
+    its BRDF-space fit, and per image fit its reference, BRDF-space fit and image-space fit
+    in the fit's scene).  Draws from ``data`` alone: nothing is rendered here."""
     from matplotlib.ticker import NullFormatter
 
     from .. import plots
-    from ..render import render, srgb8
     files = {}
     fits = _by_reference(data["fits"])
     image_fits = [f for f in data["fits"] if f.get("space") == "image"]
@@ -312,7 +342,8 @@ def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
                     ax.plot(grid, [spec.from_roughness(x)[param] for x in grid], "-", lw=1,
                             color=f"C{k}", label=spec.prediction or name)
             ax.set_xscale("log")
-            if param == "exponent":
+            if any(p.name == param and p.scale == "log" for name in fitted_models
+                   for p in models.get(name).fit.free):
                 ax.set_yscale("log")
                 ax.yaxis.set_minor_formatter(NullFormatter())
             ax.xaxis.set_minor_formatter(NullFormatter())
@@ -337,15 +368,13 @@ def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
     ax.tick_params(labelsize=6)
     plots.save(fig, os.path.join(out, f"{prefix}-residual.png"))
     files["residual"] = f"{prefix}-residual.png"
-    imgs, labels = [], []
-    for f in (f for f in fits if f.get("converged", True)):
-        for m in (Material(f["reference"], f["reference_bsdf"]), fitted_material(f)):
-            imgs.append(srgb8(render(scene, m, spp=spp, res=res, progress=False).image))
-            labels.append(m.name)
-    fig, _ = plots.panel(imgs, labels, cols=2 if imgs else 1)
+    shown = data.get("renders") or {}
+    panel = shown.get("panel", [])
+    fig, _ = plots.panel([plots.from_png_text(r["png"]) for r in panel],
+                         [r["label"] for r in panel], cols=2 if panel else 1)
     plots.save(fig, os.path.join(out, f"{prefix}-renders.png"))
     files["renders"] = f"{prefix}-renders.png"
-    files.update(_image_renders(data, image_fits, out, prefix))
+    files.update(_image_renders(shown.get("image_fits", {}), out, prefix))
     return files
 
 
@@ -354,30 +383,38 @@ def figures(data, out, prefix="fit", scene="point", spp=64, res=96):
 IMAGE_RENDER = "image-fit {i} {kind}"
 
 
-def _image_renders(data, image_fits, out, prefix):
-    """Per image fit, its reference, BRDF-space fit and image-space fit in its scene, one
-    sRGB PNG each at the fit's resolution (the converged renders its image errors
-    measured); ``{IMAGE_RENDER key: relative path}``."""
-    from .. import plots
-    from ..io import atomic_path
-    from ..render import srgb8
+def _image_fit_images(data, image_fits):
+    """``{IMAGE_RENDER key: linear image}``: per image fit, its reference, BRDF-space fit
+    and image-space fit in its scene (memoised converged renders: those its image errors
+    measured)."""
     seed = data.get("seed", 0)
-    files = {}
+    out = {}
     for i, g in enumerate(image_fits):
         spp, res = g["image_fit"]["reference_spp"], g["image_fit"]["res"]
         ref = Material(g["reference"], g["reference_bsdf"])
         brdf = next((f for f in data["fits"] if f.get("space", "brdf") == "brdf" and
                      f["reference"] == g["reference"] and f.get("scene") == g["scene"]), None)
-        images = {"reference": reference_image(g["scene"], ref, spp, res, seed)}
+        out[IMAGE_RENDER.format(i=i, kind="reference")] = reference_image(g["scene"], ref,
+                                                                          spp, res, seed)
         for kind, f in (("brdf", brdf), ("image", g)):
             if f is not None and f.get("converged", True):
-                images[kind] = converged_image(g["scene"], fitted_material(f), spp, res,
-                                               seed + 1)
-        for kind, img in images.items():
-            rel = f"{prefix}-image-{i}-{kind}.png"
-            with atomic_path(os.path.join(out, rel)) as tmp:
-                plots.plt.imsave(tmp, srgb8(img), format="png")
-            files[IMAGE_RENDER.format(i=i, kind=kind)] = rel
+                out[IMAGE_RENDER.format(i=i, kind=kind)] = converged_image(
+                    g["scene"], fitted_material(f), spp, res, seed + 1)
+    return out
+
+
+def _image_renders(images, out, prefix):
+    """Write each image fit's renders (``{IMAGE_RENDER key: PNG text}``) as a PNG file;
+    ``{IMAGE_RENDER key: relative path}``."""
+    from .. import plots
+    from ..io import atomic_path
+    files = {}
+    for key, text in images.items():
+        i, kind = key.split()[-2:]
+        rel = f"{prefix}-image-{i}-{kind}.png"
+        with atomic_path(os.path.join(out, rel)) as tmp:
+            plots.plt.imsave(tmp, plots.from_png_text(text), format="png")
+        files[key] = rel
     return files
 
 

@@ -130,6 +130,8 @@ def candidates(reference, seed=0, presets=True):
     2. each other empirical model with a fit, fitted to the reference in BRDF space
        (kd too), and the same fitted lobe in the model's other forms (Phong's ``brdf``
        and ``lighting``, ks rescaled to the same specular term at normal incidence);
+       then each physically based microfacet model with a fit (Cook-Torrance), fitted
+       the same way, unless it is the reference's own model;
     3. the presets of the physically based microfacet models without a diffuse base
        (:func:`brdfkit.models.is_microfacet`), unless ``presets`` is false.
        (Physically based diffuse presets are not candidates: for a diffuse reference
@@ -138,7 +140,11 @@ def candidates(reference, seed=0, presets=True):
     """
     bsdf = reference.load()
     out = []
-    for m in models.models(family="empirical"):
+    own = models.model_of(reference)
+    fitted = models.models(family="empirical") + [
+        m for m in models.models(family="physically based", lobe="microfacet")
+        if m is not own and not m.layered]
+    for m in fitted:
         if m.fit is None:
             continue
         if m.lobe == "diffuse" and m.from_albedo:
