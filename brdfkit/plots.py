@@ -205,6 +205,8 @@ def lobe_slices(profile, title):
     ax.set_thetamin(-90)
     ax.set_thetamax(90)
     ax.set_ylim(0, top * 1.05)
+    # few radial labels: eight of them ran into one another along the horizon
+    ax.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(3))
     ax.set_title(title, fontsize=8)
     ax.tick_params(labelsize=6)
     if slices:

@@ -1,5 +1,5 @@
 """Helpers the plugins share: parameter checks and their roll-back, traverse-safe
-storage, warnings, a NaN-safe power, channel means."""
+storage, warnings, channel means (the NaN-safe power is in _lobes)."""
 
 import math
 import warnings
@@ -7,8 +7,6 @@ import warnings
 import drjit as dr
 import numpy as np
 import mitsuba as mi
-
-from ._lobes import cos_power  # noqa: F401  (re-exported: plugins import it from here)
 
 
 class PluginParameterError(ValueError):

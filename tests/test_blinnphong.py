@@ -1,6 +1,6 @@
 """The blinnphong plugin: its normalisation, albedos, validator checks, sampling,
-Mitsuba citizenship (traverse, AD, variants, errors) and the Walter et al. mapping
-to Beckmann.  Expected values are derived in closed form or by an independent
+its parameter messages and the Walter et al. mapping to Beckmann.  The contract
+(weights, labels, bad updates, variants, gradients) is tests/test_contract.py's.  Expected values are derived in closed form or by an independent
 quadrature written here, never copied from a run of the plugin."""
 
 import warnings
@@ -15,7 +15,7 @@ from brdfkit import materials, scenes
 from brdfkit.validate import energy, finite, query, reciprocity, validate
 
 from conftest import local_dirs
-from mitsuba_plugins import EnergyWarning, PluginParameterError
+from mitsuba_plugins import EnergyWarning
 
 SEEDS = (0, 1, 2)
 TEST_SIGNIFICANCE = 1e-4          # as in tests/test_plugins_laws.py
@@ -217,25 +217,6 @@ def test_pdf_is_the_exact_mixture():
     assert np.allclose(pdf, (1 - p) * wo[:, 2] / np.pi + p * lobe, rtol=1e-5)
 
 
-@pytest.mark.parametrize("spec", [{"type": "blinnphong"},
-                                  {"type": "blinnphong", "exponent": 1e4},
-                                  {"type": "blinnphong", "exponent": 2, "sampling": "uniform"}])
-@pytest.mark.parametrize("mode", ["radiance", "importance"])
-def test_sample_weight_is_eval_over_pdf(load, spec, mode):
-    b = load(spec)
-    gen = np.random.default_rng(3)
-    n = 1 << 16
-    wi = query.spherical(np.arccos(gen.random(n)), 2 * np.pi * gen.random(n))
-    s = query.sample(b, wi, gen.random(n), gen.random((n, 2)), mode)
-    value, pdf = query.eval_pdf(b, wi, s["wo"], mode)
-    live = s["pdf"] > 0
-    assert live.mean() > 0.5
-    assert np.allclose(s["pdf"][live], pdf[live], rtol=1e-5)
-    assert np.allclose(s["weight"][:, live], value[:, live] / s["pdf"][live], rtol=1e-4,
-                       atol=1e-7)
-    assert np.all(s["weight"][:, ~live] == 0)
-
-
 def test_lobe_samples_reflect_wi_about_h():
     """Specular-only: every sample is wo = 2 (wi.h) h - wi, so h = normalize(wi + wo)
     is the sampled half vector, whose cos(theta_h) has density (n+1) cos^n sin in
@@ -252,24 +233,6 @@ def test_lobe_samples_reflect_wi_about_h():
     live = s["pdf"] > 0                      # wo above the horizon
     assert live.mean() > 0.99
     assert np.allclose(cos_h[live], (1 - u2[live, 0]) ** (1 / (n + 1)), rtol=1e-5)
-
-
-# -- Mitsuba citizenship -------------------------------------------------------------------
-
-def test_flags_components_and_context_selection():
-    b = mi.load_dict({"type": "blinnphong", "exponent": 10})
-    F = mi.BSDFFlags
-    assert b.component_count() == 2
-    assert b.flags(0) == F.DiffuseReflection | F.FrontSide
-    assert b.flags(1) == F.GlossyReflection | F.FrontSide
-    wi, wo = local_dirs([30]), local_dirs([30], 180)
-    parts = []
-    for comp in (0, 1):
-        ctx = mi.BSDFContext()
-        ctx.component = comp
-        parts.append(eval_at(b, wi, wo, ctx))
-    assert np.allclose(parts[0] + parts[1], eval_at(b, wi, wo), rtol=1e-6)
-    assert np.allclose(parts[0], 0.5 / np.pi * np.cos(np.radians(30)), rtol=1e-6)
 
 
 def test_textured_reflectances_vary_over_the_surface():
@@ -338,29 +301,6 @@ def test_traverse_updates_without_recompiling():
     finally:
         dr.set_flag(dr.JitFlag.KernelHistory, False)
     assert len(set(means)) == 3 and hits[1] and hits[2]
-
-
-BAD_UPDATES = [("exponent", -1.0), ("exponent", float("nan")), ("exponent", 1e40),
-               ("diffuse_reflectance.value", -0.1),
-               ("specular_reflectance.value", float("inf"))]
-
-
-@pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"])
-@pytest.mark.parametrize("key, bad", BAD_UPDATES)
-def test_a_bad_update_raises_and_keeps_the_previous_value(variant, key, bad):
-    brdfkit.set_variant(variant)
-    b = mi.load_dict({"type": "blinnphong", "exponent": 20, "specular_reflectance": 0.3})
-    params = mi.traverse(b)
-    si, wo = interaction(35), mi.Vector3f(-0.5, 0.05, float(np.cos(np.radians(30))))
-    before = np.array(b.eval(mi.BSDFContext(), si, wo)).ravel()
-    kept = np.array(params[key]).ravel().tolist()
-    params[key] = type(params[key])(bad)
-    with pytest.raises(PluginParameterError) as err:
-        params.update()
-    name = key.split(".")[0]
-    assert f"parameter {name}=" in str(err.value) and "is kept" in str(err.value)
-    assert np.array(params[key]).ravel().tolist() == kept
-    assert np.array_equal(np.array(b.eval(mi.BSDFContext(), si, wo)).ravel(), before)
 
 
 @pytest.mark.parametrize("spec, param", [
@@ -458,12 +398,6 @@ def test_every_variant_evaluates_samples_and_renders(variant):
                         spp=1 if variant.startswith("scalar") else 4, res=8)
     img = np.array(mi.render(scene))
     assert np.all(np.isfinite(img)) and img.max() > 0
-
-
-def test_registered_by_brdfkit_set_variant():
-    import mitsuba_plugins
-    assert "blinnphong" in mitsuba_plugins.register()
-    assert "BlinnPhong" in str(mi.load_dict({"type": "blinnphong"}))
 
 
 # -- Walter et al.'s mapping to Beckmann ---------------------------------------------------

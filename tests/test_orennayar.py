@@ -369,11 +369,6 @@ def test_gradient_of_a_render_matches_finite_differences(key, value, step):
     assert ad == pytest.approx(fd, rel=3e-2)
 
 
-def test_registered_by_brdfkit_set_variant():
-    import mitsuba_plugins
-    assert "orennayar" in mitsuba_plugins.register()
-
-
 def test_fujii_sigma_prime_is_offered_directly_and_reaches_one(llvm_rgb):
     """sigma_prime is Fujii's sigma' (B/A): at normal incidence s = 0, so the albedo is
     rho A = rho / (1 + (1/2 - 2/(3 pi)) sigma'), reachable at sigma' = 1, which no

@@ -505,7 +505,7 @@ def _pairs(doc):
                     "".join(_de_cell((m.get("renders") or {}).get(s)) for s in scenes) +
                     "</tr>")
     head = "".join(f"<th>{esc(s)}</th>" for s in scenes)
-    return ('<h2 id="pairs">Pairs: each empirical model fitted to each reference</h2>'
+    return ('<h2 id="pairs">Pairs: each model fitted to each reference</h2>'
             '<p class="note">Each model is fitted to the reference in BRDF space (its '
             'parameters minimise the cos-weighted L2 distance of f cos θo over incidences '
             'up to <code>[pairs] max_theta</code>; ks and kd share an energy budget), then '

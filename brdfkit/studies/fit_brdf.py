@@ -92,11 +92,11 @@ def fitted_material(model, reference, name=None, **settings):
 
 
 def fit_model(name):
-    """The registered empirical model ``name`` with a fit description, or
+    """The registered model ``name`` with a fit description, or
     ParameterError naming ``--model`` and the ones there are."""
     names = [m.name for m in models.fittable()]
     if name not in names:
-        raise ParameterError("--model", name, "an empirical model with a fit description: " +
+        raise ParameterError("--model", name, "a model with a fit description: " +
                              ", ".join(names))
     return models.get(name)
 
