@@ -2,7 +2,8 @@
 # Smoke test of brdfkit as a user installs it: build the sdist and, from it, the wheel
 # (python -m build); check both hold the scenes, the report template and the default
 # spec; install the wheel into a fresh virtual environment outside the source tree; run
-# every command from another folder and check the files each one writes.
+# every command from another folder and check the files each one writes; run the
+# contract suite (the pytest plugin) on a user's plugin file there.
 #   bash scripts/wheel_smoke.sh         (after scripts/setup.sh --test; about 2 min, 2 cores)
 # Exits non-zero on the first failure.  KEEP=1 keeps the temporary folder.
 set -euo pipefail
@@ -144,3 +145,65 @@ reference_spp = 16
 EOF
 "$bk" report tiny.toml --out report
 need report/index.html report/results.json
+
+step "the contract suite on a user's plugin (the pytest11 plugin, one line in a test file)"
+"$work/venv/bin/python" -m pip install -q pytest || fail "pip install pytest"
+cat >halfway.py <<'EOF'
+import drjit as dr
+import mitsuba as mi
+
+
+class Halfway(mi.BSDF):
+    """A user's Lambertian BSDF with a traversed, checked reflectance."""
+
+    def __init__(self, props):
+        mi.BSDF.__init__(self, props)
+        self.m_r = mi.Float(props.get("reflectance", 0.5))
+        self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
+        self.m_components = [self.m_flags]
+
+    def _ok(self):
+        return dr.all((self.m_r >= 0) & (self.m_r <= 1))
+
+    def eval(self, ctx, si, wo, active=True):
+        c = mi.Frame3f.cos_theta(wo)
+        ok = active & (mi.Frame3f.cos_theta(si.wi) > 0) & (c > 0)
+        return dr.select(ok, mi.Spectrum(self.m_r * dr.inv_pi * c), 0.0)
+
+    def pdf(self, ctx, si, wo, active=True):
+        ok = active & (mi.Frame3f.cos_theta(si.wi) > 0) & (mi.Frame3f.cos_theta(wo) > 0)
+        return dr.select(ok, mi.warp.square_to_cosine_hemisphere_pdf(wo), 0.0)
+
+    def eval_pdf(self, ctx, si, wo, active=True):
+        return self.eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
+
+    def sample(self, ctx, si, s1, s2, active=True):
+        wo = mi.warp.square_to_cosine_hemisphere(mi.Point2f(s2))
+        bs = dr.zeros(mi.BSDFSample3f)
+        bs.wo, bs.eta = wo, 1.0
+        bs.pdf = self.pdf(ctx, si, wo, active)
+        bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
+        bs.sampled_component = mi.UInt32(0)
+        value = self.eval(ctx, si, wo, active)
+        return bs, dr.select(bs.pdf > 0, value / dr.select(bs.pdf > 0, bs.pdf, 1.0), 0.0)
+
+    def traverse(self, callback):
+        callback.put("reflectance", self.m_r, mi.ParamFlags.Differentiable)
+
+    def parameters_changed(self, keys=[]):
+        if not self._ok():
+            self.m_r = mi.Float(0.5)
+            raise ValueError("halfway: reflectance must be in [0, 1]")
+
+
+mi.register_bsdf("halfway", Halfway)
+EOF
+cat >test_halfway.py <<'EOF'
+from brdfkit.contract import suite
+TestHalfway = suite({"type": "halfway"}, plugin="halfway.py", variants=("llvm_ad_rgb",))
+EOF
+"$work/venv/bin/python" -m pytest -p no:cacheprovider -m bsdf_contract test_halfway.py \
+    >contract.txt 2>&1 || { cat contract.txt; fail "the contract suite on halfway.py"; }
+tail -1 contract.txt
+grep -q "brdfkit contract suite: brdfkit" contract.txt || fail "no pytest plugin header"
+grep -q "9 passed, 1 skipped" contract.txt || fail "contract: want 9 passed, 1 skipped"
