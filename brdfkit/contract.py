@@ -9,14 +9,17 @@ options and the report header)::
 The laws (one function each, ``check_*``; each raises ``AssertionError`` with the
 figures):
 
-* **loads**: with its defaults, from a dict; flags, components, a finite ``eval``;
+* **loads**: with its defaults, from a dict; flags, components, a finite ``eval``; every
+  traversed name answers ``has_attribute`` (what Mitsuba's C++ side asks);
 * **registry** (a model with a registry entry): the traversed names, defaults and
-  ranges are the registry's; a value outside a range is refused at load time naming
+  ranges are the registry's, choices read-only codes; a value outside a range is refused at load time naming
   the parameter; every ``instead_of`` alternative loads and is traversed in place of
   the parameter it replaces;
 * **bad updates**: a value set through ``mi.traverse`` outside its range (NaN for a
   plugin without a registry entry) is refused by ``params.update()`` and the previous
   value kept;
+* **updates**: a float parameter changed through ``mi.traverse`` changes ``eval`` and
+  compiles no new kernel;
 * **weights**: ``sample``'s weight is eval/pdf at its direction, in both transport
   modes;
 * **labels**: a sample is labelled with a component whose flags contain its sampled
@@ -144,6 +147,12 @@ def check_loads(spec, model=None):
         value, pdf = _eval(bsdf, wi, wo)
         assert np.isfinite(value).all() and (value >= 0).all(), f"{s}: eval not finite >= 0"
         assert np.isfinite(pdf).all() and (pdf >= 0).all(), f"{s}: pdf not finite >= 0"
+        # Mitsuba's C++ side reaches the traversed values (has_attribute): only Dr.Jit and
+        # Mitsuba types work there, never a Python str
+        for name in _traversed(bsdf):
+            assert _first(bsdf.has_attribute(name)), f"{s}: has_attribute({name!r}) is false"
+        assert not _first(bsdf.has_attribute("no_such_attribute")), \
+            f"{s}: has_attribute is true for a name it does not have"
     return mi
 
 
@@ -190,6 +199,8 @@ def check_registry(spec, model):
                 f"{plugin}: default {p.name} is not the registry's {p.default!r}"
             assert _first(value) == p.choices.index(p.default), \
                 f"{plugin}: traversed code of {p.name} is not the default's index"
+            assert seen[p.name][1] & mi.ParamFlags.ReadOnly, \
+                f"{plugin}: {p.name} selects a code path but is not read-only"
             _refused(plugin, p.name, "no-such-choice")
     for p in model.parameters:
         if p.kind == "float":
@@ -273,6 +284,57 @@ def check_bad_updates(spec, model=None):
         params = mi.traverse(bsdf)
     after, _ = _eval(bsdf, wi, wo)
     assert np.array_equal(before, after), f"{spec['type']}: eval changed after refused updates"
+    return mi
+
+
+def check_updates(spec, model=None):
+    """A float parameter changed through ``mi.traverse`` (10 % up, or down at the top of
+    its range; to 0.1 from 0) changes ``eval`` and compiles no new kernel (the parameter is opaque, not a literal
+    baked into the kernel); the value set is the value traversed."""
+    import drjit as dr
+    mi = _mi()
+    if _scalar_variant():
+        return mi
+    bsdf = _load(spec)
+    wi, wo = _pairs(512)
+    si, w = _interaction(wi), _vec(wo)
+    ctx = mi.BSDFContext()
+
+    def run():
+        value = bsdf.eval(ctx, si, w)
+        dr.eval(value)
+        return _np(value)
+    before = run()
+    for key in _float_keys(bsdf):
+        params = mi.traverse(bsdf)
+        x0 = _first(params[key])
+        x1 = x0 * 1.1 if x0 else 0.1
+        try:                               # at the top of its range: 10 % down instead
+            params[key] = type(params[key])(x1)
+            params.update()
+        except Exception:
+            x1 = x0 * 0.9
+        params = mi.traverse(bsdf)
+        params[key] = type(params[key])(x0)
+        params.update()
+        run()
+        dr.set_flag(dr.JitFlag.KernelHistory, True)
+        try:
+            dr.kernel_history()
+            params[key] = type(params[key])(x1)
+            params.update()
+            after = run()
+            jit = [h for h in dr.kernel_history() if h["type"] == dr.KernelType.JIT]
+        finally:
+            dr.set_flag(dr.JitFlag.KernelHistory, False)
+        assert _first(mi.traverse(bsdf)[key]) == np.float32(x1), f"{key} not stored"
+        assert not np.array_equal(after, before), f"{spec['type']}: {key} = {x1} left eval alone"
+        assert all(h.get("cache_hit", 0) for h in jit), \
+            f"{spec['type']}: changing {key} compiled a new kernel (store it opaque)"
+        params = mi.traverse(bsdf)
+        params[key] = type(params[key])(x0)
+        params.update()
+        before = run()
     return mi
 
 
@@ -461,8 +523,8 @@ def check_gradients(spec, model=None, rtol=GRADIENT_RTOL):
 
 
 #: The laws in the order the suite runs them.
-LAWS = ("loads", "registry", "bad_updates", "weights", "labels", "extremes", "reciprocity",
-        "laws", "variants", "gradients")
+LAWS = ("loads", "registry", "bad_updates", "updates", "weights", "labels", "extremes",
+        "reciprocity", "laws", "variants", "gradients")
 
 
 def suite(bsdf, plugin=None, model=None, variants=VARIANTS, skip=(), reciprocal=True,
@@ -532,6 +594,7 @@ def suite(bsdf, plugin=None, model=None, variants=VARIANTS, skip=(), reciprocal=
         "test_loads": law(check_loads),
         "test_registry": law(check_registry, needs_model=True),
         "test_bad_updates": law(check_bad_updates),
+        "test_updates": law(check_updates),
         "test_weights": law(check_weights),
         "test_labels": law(check_labels),
         "test_extremes": law(check_extremes),

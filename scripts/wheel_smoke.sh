@@ -158,7 +158,7 @@ class Halfway(mi.BSDF):
 
     def __init__(self, props):
         mi.BSDF.__init__(self, props)
-        self.m_r = mi.Float(props.get("reflectance", 0.5))
+        self.m_r = dr.opaque(mi.Float, props.get("reflectance", 0.5))
         self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
         self.m_components = [self.m_flags]
 
@@ -192,8 +192,9 @@ class Halfway(mi.BSDF):
 
     def parameters_changed(self, keys=[]):
         if not self._ok():
-            self.m_r = mi.Float(0.5)
+            self.m_r = dr.opaque(mi.Float, 0.5)
             raise ValueError("halfway: reflectance must be in [0, 1]")
+        dr.make_opaque(self.m_r)
 
 
 mi.register_bsdf("halfway", Halfway)
@@ -206,4 +207,4 @@ EOF
     >contract.txt 2>&1 || { cat contract.txt; fail "the contract suite on halfway.py"; }
 tail -1 contract.txt
 grep -q "brdfkit contract suite: brdfkit" contract.txt || fail "no pytest plugin header"
-grep -q "9 passed, 1 skipped" contract.txt || fail "contract: want 9 passed, 1 skipped"
+grep -q "10 passed, 1 skipped" contract.txt || fail "contract: want 10 passed, 1 skipped"

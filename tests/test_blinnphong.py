@@ -255,72 +255,6 @@ def interaction(theta_deg=30.0):
     return si
 
 
-@pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb", "llvm_ad_spectral",
-                                     "scalar_spectral"])
-def test_attributes_and_every_traversed_name(variant):
-    brdfkit.set_variant(variant)
-    b = mi.load_dict({"type": "blinnphong", "specular_reflectance": 0.25, "exponent": 12,
-                      "diffuse_reflectance": {"type": "rgb", "value": [0.5, 0.6, 0.7]}})
-    si = interaction()
-    for name in ("diffuse_reflectance", "specular_reflectance", "exponent", "sampling"):
-        assert dr.all(b.has_attribute(name)), name
-    assert not dr.all(b.has_attribute("foo"))
-    assert dr.allclose(0.25, b.eval_attribute_1("specular_reflectance", si))
-    if not mi.is_spectral:
-        assert dr.allclose([0.5, 0.6, 0.7], b.eval_attribute_3("diffuse_reflectance", si))
-
-
-def test_sampling_is_a_read_only_code_and_visible_by_name():
-    from mitsuba_plugins.blinnphong import SAMPLINGS
-    b = mi.load_dict({"type": "blinnphong", "sampling": "cosine"})
-    params = mi.traverse(b)
-    assert b.sampling == "cosine" and SAMPLINGS[int(params["sampling"][0])] == "cosine"
-    assert params.flags("sampling") & mi.ParamFlags.ReadOnly
-    with pytest.raises(Exception, match="Read-Only"):
-        params["sampling"] = mi.UInt32(0)
-    assert "sampling = cosine" in str(b) and "exponent" in str(b)
-
-
-def test_traverse_updates_without_recompiling():
-    scene = scenes.load("directional", materials.resolve({"type": "blinnphong"}), spp=4,
-                        res=16)
-    params = mi.traverse(scene)
-    for name in ("exponent", "diffuse_reflectance.value", "specular_reflectance.value",
-                 "sampling"):
-        assert f"material.{name}" in params.keys()
-    dr.set_flag(dr.JitFlag.KernelHistory, True)
-    means, hits = [], []
-    try:
-        for n in (40, 400, 4000):
-            params["material.exponent"] = n
-            params.update()
-            dr.kernel_history()
-            means.append(float(np.mean(np.array(mi.render(scene, seed=1)))))
-            jit = [h for h in dr.kernel_history() if h["type"] == dr.KernelType.JIT]
-            hits.append(all(h.get("cache_hit", 0) for h in jit))
-    finally:
-        dr.set_flag(dr.JitFlag.KernelHistory, False)
-    assert len(set(means)) == 3 and hits[1] and hits[2]
-
-
-@pytest.mark.parametrize("spec, param", [
-    ({"exponent": -1.0}, "exponent"), ({"exponent": float("nan")}, "exponent"),
-    ({"exponent": float("inf")}, "exponent"), ({"exponent": 1e40}, "exponent"),
-    ({"exponent": "thirty"}, "exponent"),
-    ({"diffuse_reflectance": -0.1}, "diffuse_reflectance"),
-    ({"specular_reflectance": float("inf")}, "specular_reflectance"),
-    ({"specular_reflectance": {"type": "rgb", "value": [0.1, -0.2, 0.1]}},
-     "specular_reflectance"),
-    ({"sampling": "stratified"}, "sampling")])
-def test_bad_parameters_fail_at_load_time_naming_the_parameter_and_range(spec, param):
-    with pytest.raises(RuntimeError) as err:
-        mi.load_dict({"type": "blinnphong", **spec})
-    msg = str(err.value)
-    assert f"blinnphong: parameter {param}=" in msg and "must be" in msg
-    if param == "exponent" and spec[param] != "thirty":
-        assert "a finite float >= 0 representable in float32 (<= 3.4e38)" in msg
-
-
 def test_energy_gain_warns_and_kd_plus_ks_one_does_not():
     with pytest.warns(EnergyWarning, match=r"blinnphong: .*reaches 1\.3 > 1"):
         mi.load_dict({"type": "blinnphong", "diffuse_reflectance": 0.8,
@@ -346,35 +280,6 @@ def test_gradient_of_eval_with_respect_to_the_exponent_is_analytic():
     dC = (C(n + 1e-5) - C(n - 1e-5)) / 2e-5
     expected = 0.2 * cos_o * (dC * cos_h ** n + C(n) * cos_h ** n * np.log(cos_h))
     assert float(dr.grad(params["exponent"])[0]) == pytest.approx(expected, rel=1e-3)
-
-
-@pytest.mark.parametrize("key, value, step", [
-    ("exponent", 2.0, 0.2), ("diffuse_reflectance.value", 0.4, 0.02),
-    ("specular_reflectance.value", 0.3, 0.02)])
-def test_gradient_of_a_render_matches_finite_differences(key, value, step):
-    """As for phong (tests/test_plugins_mitsuba.py): prb's reverse-mode gradient of the
-    mean image against central differences, 3 % allowed."""
-    mat = materials.resolve({"type": "blinnphong", "exponent": 10,
-                             "diffuse_reflectance": 0.4, "specular_reflectance": 0.3})
-    scene = scenes.load("directional", mat, spp=256, res=32)
-    integrator = mi.load_dict({"type": "prb", "max_depth": 2})
-    params = mi.traverse(scene)
-    full = "material." + key
-
-    def render(v):
-        params[full] = mi.Float(v)
-        params.update()
-        return dr.mean(mi.render(scene, params, integrator=integrator, seed=3), axis=None)
-
-    fd = (float(render(value + step).array[0]) -
-          float(render(value - step).array[0])) / (2 * step)
-    params[full] = mi.Float(value)
-    dr.enable_grad(params[full])
-    params.update()
-    dr.backward(dr.mean(mi.render(scene, params, integrator=integrator, seed=3), axis=None))
-    ad = float(dr.grad(params[full])[0])
-    assert abs(fd) > 1e-3
-    assert ad == pytest.approx(fd, rel=3e-2)
 
 
 @pytest.mark.parametrize("variant", ["scalar_rgb", "scalar_spectral", "llvm_ad_spectral"])

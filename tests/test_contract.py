@@ -64,6 +64,11 @@ def _broken():
             value, pdf = super()._eval_pdf(ctx, si, wo, active)
             return dr.detach(value), pdf
 
+    class LiteralExponent(phong):
+        """Keeps an updated exponent as a literal: every change compiles a new kernel."""
+        def _make_opaque(self):
+            pass
+
     class WrongDefault(lambert):
         """Its reflectance defaults to 0.6, the registry says 0.5."""
         _TEXTURES = {"reflectance": ("m_reflectance", 0.6)}
@@ -71,6 +76,7 @@ def _broken():
     return {"contract_accepts_anything": AcceptsAnything,
             "contract_mislabelled": MislabelledLobe,
             "contract_detached": DetachedReflectance,
+            "contract_literal": LiteralExponent,
             "contract_wrong_default": WrongDefault}
 
 
@@ -88,7 +94,11 @@ def broken():
     ("contract_mislabelled", contract.check_labels,
      (contract.check_weights, contract.check_bad_updates, contract.check_gradients)),
     ("contract_detached", contract.check_gradients,
-     (contract.check_weights, contract.check_labels, contract.check_bad_updates)),
+     (contract.check_weights, contract.check_labels, contract.check_bad_updates,
+      contract.check_updates)),
+    ("contract_literal", contract.check_updates,
+     (contract.check_weights, contract.check_labels, contract.check_bad_updates,
+      contract.check_gradients)),
 ])
 def test_each_law_flags_its_own_fault_and_only_that(broken, name, law, others):
     spec = {"type": name}
@@ -130,7 +140,7 @@ class Halfway(mi.BSDF):
 
     def __init__(self, props):
         mi.BSDF.__init__(self, props)
-        self.m_r = mi.Float(props.get("reflectance", 0.5))
+        self.m_r = dr.opaque(mi.Float, props.get("reflectance", 0.5))
         self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
         self.m_components = [self.m_flags]
 
@@ -164,8 +174,9 @@ class Halfway(mi.BSDF):
 
     def parameters_changed(self, keys=[]):
         if not self._ok():
-            self.m_r = mi.Float(0.5)
+            self.m_r = dr.opaque(mi.Float, 0.5)
             raise ValueError("halfway: reflectance must be in [0, 1]")
+        dr.make_opaque(self.m_r)
 
 
 mi.register_bsdf("halfway", Halfway)
@@ -189,6 +200,6 @@ def test_a_user_runs_the_suite_on_their_plugin_with_one_line(tmp_path):
     out = run.stdout + run.stderr
     assert run.returncode == 0, out
     assert "brdfkit contract suite: brdfkit" in out         # the plugin's header
-    # loads, bad_updates, weights, labels, extremes, reciprocity, laws, gradients and
-    # one variant pass; the registry law is skipped (no entry)
-    assert "9 passed, 1 skipped" in out, out
+    # loads, bad_updates, updates, weights, labels, extremes, reciprocity, laws,
+    # gradients and one variant pass; the registry law is skipped (no entry)
+    assert "10 passed, 1 skipped" in out, out

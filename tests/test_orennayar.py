@@ -1,5 +1,7 @@
 """The orennayar plugin: Lambert at sigma = 0, albedos against closed forms and an
-independent quadrature written here, validator checks, Mitsuba citizenship."""
+independent quadrature written here, validator checks, the formula in every variant and
+Fujii's sigma'.  The contract (bad updates, updates without recompiling, weights,
+gradients, ranges) is tests/test_contract.py's."""
 
 import json
 import warnings
@@ -14,7 +16,7 @@ from brdfkit import materials, scenes
 from brdfkit.validate import energy, finite, query, reciprocity, validate
 
 from conftest import local_dirs
-from mitsuba_plugins import EnergyWarning, PluginParameterError
+from mitsuba_plugins import EnergyWarning
 
 SEEDS = (0, 1, 2)
 TEST_SIGNIFICANCE = 1e-4
@@ -271,61 +273,6 @@ def test_textured_reflectance_and_read_only_codes():
     assert "form = qualitative" in str(b) and "sigma" in str(b)
 
 
-@pytest.mark.parametrize("spec, param", [
-    ({"sigma": -0.1}, "sigma"), ({"sigma": float("nan")}, "sigma"),
-    ({"sigma": float("inf")}, "sigma"), ({"sigma": 1e40}, "sigma"), ({"sigma": "x"}, "sigma"),
-    ({"reflectance": -0.5}, "reflectance"), ({"reflectance": float("nan")}, "reflectance"),
-    ({"form": "full"}, "form"), ({"sampling": "mixture"}, "sampling")])
-def test_bad_parameters_fail_at_load_time_naming_the_parameter(spec, param):
-    with pytest.raises(RuntimeError) as err:
-        mi.load_dict({"type": "orennayar", **spec})
-    msg = str(err.value)
-    assert f"orennayar: parameter {param}=" in msg and "must be" in msg
-    if param == "sigma" and spec[param] != "x":
-        assert "a finite float >= 0 in radians representable in float32" in msg
-
-
-@pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"])
-@pytest.mark.parametrize("key, bad", [("sigma", -1.0), ("sigma", float("nan")),
-                                      ("sigma", 1e40), ("reflectance.value", -0.2)])
-def test_a_bad_update_raises_and_keeps_the_previous_value(variant, key, bad):
-    brdfkit.set_variant(variant)
-    b = mi.load_dict({"type": "orennayar", "sigma": 0.5})
-    params = mi.traverse(b)
-    si, wo = interaction(35), mi.Vector3f(-0.5, 0.05, float(np.cos(np.radians(30))))
-    before = np.array(b.eval(mi.BSDFContext(), si, wo)).ravel()
-    kept = np.array(params[key]).ravel().tolist()
-    params[key] = type(params[key])(bad)
-    with pytest.raises(PluginParameterError) as err:
-        params.update()
-    assert f"parameter {key.split('.')[0]}=" in str(err.value) and "is kept" in str(err.value)
-    assert np.array(params[key]).ravel().tolist() == kept
-    assert np.array_equal(np.array(b.eval(mi.BSDFContext(), si, wo)).ravel(), before)
-    params[key] = type(params[key])(0.2)
-    params.update()
-    assert not np.array_equal(np.array(b.eval(mi.BSDFContext(), si, wo)).ravel(), before)
-
-
-def test_sigma_updates_without_recompiling():
-    scene = scenes.load("directional", materials.resolve({"type": "orennayar"}), spp=4,
-                        res=16)
-    params = mi.traverse(scene)
-    assert {"material.sigma", "material.reflectance.value"} <= set(params.keys())
-    dr.set_flag(dr.JitFlag.KernelHistory, True)
-    means, hits = [], []
-    try:
-        for sigma in (0.2, 0.6, 1.2):
-            params["material.sigma"] = sigma
-            params.update()
-            dr.kernel_history()
-            means.append(float(np.mean(np.array(mi.render(scene, seed=1)))))
-            jit = [h for h in dr.kernel_history() if h["type"] == dr.KernelType.JIT]
-            hits.append(all(h.get("cache_hit", 0) for h in jit))
-    finally:
-        dr.set_flag(dr.JitFlag.KernelHistory, False)
-    assert len(set(means)) == 3 and hits[1] and hits[2]
-
-
 @pytest.mark.parametrize("form", ["fujii", "qualitative"])
 def test_gradient_of_eval_with_respect_to_sigma_matches_the_formula(form):
     sigma, rho = 0.5, 0.6
@@ -341,32 +288,6 @@ def test_gradient_of_eval_with_respect_to_sigma_matches_the_formula(form):
           reference_f(form, sigma - h, rho, wi, wo))[0] / (2 * h) * wo[0, 2]
     assert abs(fd) > 1e-3
     assert float(dr.grad(params["sigma"])[0]) == pytest.approx(fd, rel=1e-3)
-
-
-@pytest.mark.parametrize("key, value, step", [("sigma", 0.5, 0.05),
-                                              ("reflectance.value", 0.4, 0.02)])
-def test_gradient_of_a_render_matches_finite_differences(key, value, step):
-    """As for phong: prb's reverse-mode gradient of the mean image vs central differences."""
-    mat = materials.resolve({"type": "orennayar", "sigma": 0.5, "reflectance": 0.4})
-    scene = scenes.load("directional", mat, spp=256, res=32)
-    integrator = mi.load_dict({"type": "prb", "max_depth": 2})
-    params = mi.traverse(scene)
-    full = "material." + key
-
-    def render(v):
-        params[full] = mi.Float(v)
-        params.update()
-        return dr.mean(mi.render(scene, params, integrator=integrator, seed=3), axis=None)
-
-    fd = (float(render(value + step).array[0]) -
-          float(render(value - step).array[0])) / (2 * step)
-    params[full] = mi.Float(value)
-    dr.enable_grad(params[full])
-    params.update()
-    dr.backward(dr.mean(mi.render(scene, params, integrator=integrator, seed=3), axis=None))
-    ad = float(dr.grad(params[full])[0])
-    assert abs(fd) > 1e-3
-    assert ad == pytest.approx(fd, rel=3e-2)
 
 
 def test_fujii_sigma_prime_is_offered_directly_and_reaches_one(llvm_rgb):
