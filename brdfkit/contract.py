@@ -129,11 +129,19 @@ def _eval(bsdf, wi, wo, ctx=None):
 
 # -- the laws ------------------------------------------------------------------------
 
+def _defaults(plugin, model):
+    """The dict that loads ``plugin`` with its defaults: its type alone, or the registry
+    entry's ``example()`` for a plugin that needs a file."""
+    if model is not None and model.example is not None:
+        return model.example()
+    return {"type": plugin}
+
+
 def check_loads(spec, model=None):
     """Loads with its defaults (the plugin's type alone) and with ``spec``; flags and
     components are set, and ``eval`` is finite and >= 0."""
     mi = _mi()
-    for s in ({"type": spec["type"]}, spec):
+    for s in (_defaults(spec["type"], model), spec):
         bsdf = _load(s)
         assert int(bsdf.m_flags) != 0, f"{s}: no BSDF flags set"
         count = bsdf.component_count()
@@ -183,12 +191,17 @@ def check_registry(spec, model):
     parameter), and each ``instead_of`` parameter replaces the one it names."""
     mi = _mi()
     plugin = spec["type"]
-    seen = _traversed(_load({"type": plugin}))
-    want = [p.name for p in _main_parameters(model)]
+    base = _defaults(plugin, model)
+    seen = _traversed(_load(base))
+    want = [p.name for p in _main_parameters(model) if p.kind != "file"]
     assert sorted(seen) == sorted(want), (f"{plugin}: traversed {sorted(seen)}, the "
-                                          f"registry declares {sorted(want)}")
-    bsdf = _load({"type": plugin})
+                                          f"registry declares {sorted(want)} (files are "
+                                          f"not traversed)")
+    bsdf = _load(base)
     for p in _main_parameters(model):
+        if p.kind == "file":
+            _refused(plugin, p.name, "no-such-file.binary", base)
+            continue
         value = seen[p.name][0]
         if p.kind in ("float", "color") and isinstance(p.default, (int, float)):
             got = _first(value)
@@ -201,21 +214,22 @@ def check_registry(spec, model):
                 f"{plugin}: traversed code of {p.name} is not the default's index"
             assert seen[p.name][1] & mi.ParamFlags.ReadOnly, \
                 f"{plugin}: {p.name} selects a code path but is not read-only"
-            _refused(plugin, p.name, "no-such-choice")
+            _refused(plugin, p.name, "no-such-choice", base)
     for p in model.parameters:
         if p.kind == "float":
             for end in (p.low, p.high):
                 if end is not None:
-                    _load({"type": plugin, p.name: float(end)})       # the ends load
+                    _load({**base, p.name: float(end)})       # the ends load
             if p.low is not None:
-                _refused(plugin, p.name, p.low - max(1.0, abs(p.low)) if p.low > 0 else -1.0)
+                _refused(plugin, p.name, p.low - max(1.0, abs(p.low)) if p.low > 0 else -1.0,
+                         base)
             if p.high is not None and p.high < 1e38:
-                _refused(plugin, p.name, p.high * 2 + 1)
-            _refused(plugin, p.name, float("nan"))
+                _refused(plugin, p.name, p.high * 2 + 1, base)
+            _refused(plugin, p.name, float("nan"), base)
         elif p.kind == "color" and p.low is not None:
-            _refused(plugin, p.name, p.low - 0.5)
+            _refused(plugin, p.name, p.low - 0.5, base)
         if p.instead_of:
-            names = _traversed(_load({"type": plugin, p.name: _inside(p)}))
+            names = _traversed(_load({**base, p.name: _inside(p)}))
             assert p.name in names and p.instead_of not in names, \
                 (f"{plugin}: given {p.name}, traversed {sorted(names)} (want {p.name} in "
                  f"place of {p.instead_of})")
@@ -227,9 +241,9 @@ def _inside(p):
     return float(p.default) if p.default is not None else float(p.low or 0.0)
 
 
-def _refused(plugin, name, value):
+def _refused(plugin, name, value, base=None):
     try:
-        _load({"type": plugin, name: value})
+        _load({**(base or {"type": plugin}), name: value})
     except Exception as exc:          # the plugin's own error, or Mitsuba's
         assert name in str(exc), f"{plugin}: refusing {name}={value!r} did not name it: {exc}"
         return
@@ -288,8 +302,8 @@ def check_bad_updates(spec, model=None):
 
 
 def check_updates(spec, model=None):
-    """A float parameter changed through ``mi.traverse`` (10 % up, or down at the top of
-    its range; to 0.1 from 0) changes ``eval`` and compiles no new kernel (the parameter is opaque, not a literal
+    """A float parameter changed through ``mi.traverse`` (5-15 % up, a value no earlier
+    run used, or down at the top of its range) changes ``eval`` and compiles no new kernel (the parameter is opaque, not a literal
     baked into the kernel); the value set is the value traversed."""
     import drjit as dr
     mi = _mi()
@@ -308,12 +322,15 @@ def check_updates(spec, model=None):
     for key in _float_keys(bsdf):
         params = mi.traverse(bsdf)
         x0 = _first(params[key])
-        x1 = x0 * 1.1 if x0 else 0.1
-        try:                               # at the top of its range: 10 % down instead
+        # a value no earlier run used: a literal baked into a kernel would then miss the
+        # kernel cache, which persists on disk across processes
+        step = 0.05 + 0.1 * np.random.default_rng().random()
+        x1 = x0 * (1 + step) if x0 else step
+        try:                               # at the top of its range: down instead
             params[key] = type(params[key])(x1)
             params.update()
         except Exception:
-            x1 = x0 * 0.9
+            x1 = x0 * (1 - step)
         params = mi.traverse(bsdf)
         params[key] = type(params[key])(x0)
         params.update()
@@ -568,6 +585,16 @@ def suite(bsdf, plugin=None, model=None, variants=VARIANTS, skip=(), reciprocal=
             return models.get(model)
         return models.model_of(spec)
 
+    kind = spec["type"]
+    if variants is VARIANTS and entry() is not None and entry().variants:
+        variants = tuple(v for v in VARIANTS if v in entry().variants)
+    if len(spec) == 1 and entry() is not None and entry().example is not None:
+        example = entry().example          # a plugin that needs a file: the entry's
+        spec = None                        # example, written when the first test runs
+
+    def the_spec():
+        return spec if spec is not None else example()
+
     def records():
         from .plugins import plugin_record
         return [plugin_record(plugin)] if plugin else []
@@ -585,8 +612,8 @@ def suite(bsdf, plugin=None, model=None, variants=VARIANTS, skip=(), reciprocal=
             setup()
             m = entry()
             if needs_model and m is None:
-                pytest.skip(f"{spec['type']} has no registry entry (pass model=...)")
-            fn(spec, m, **kw) if not needs_model else fn(spec, m)
+                pytest.skip(f"{the_spec()['type']} has no registry entry (pass model=...)")
+            fn(the_spec(), m, **kw) if not needs_model else fn(the_spec(), m)
         test.__doc__ = fn.__doc__
         return test
 
@@ -606,11 +633,11 @@ def suite(bsdf, plugin=None, model=None, variants=VARIANTS, skip=(), reciprocal=
     @pytest.mark.parametrize("variant", list(variants))
     def test_variants(self, variant):
         setup(variant)
-        check_variant(spec, variant, records())
+        check_variant(the_spec(), variant, records())
     test_variants.__doc__ = check_variant.__doc__
     body["test_variants"] = test_variants
     for law_name in skip:
         body.pop(f"test_{law_name}", None)
-    label = name or "".join(w.capitalize() for w in str(spec["type"]).split("_"))
+    label = name or "".join(w.capitalize() for w in str(kind).split("_"))
     cls = type(f"Test{label}Contract", (), body)
     return pytest.mark.bsdf_contract(cls)

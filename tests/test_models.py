@@ -176,8 +176,9 @@ def test_phong_equivalent_forms_have_the_same_albedo_at_normal_incidence():
 def test_every_strategy_and_sweep_loads_with_its_plugin():
     import mitsuba as mi
     for m in models.models():
+        base = m.example() if m.example else m.spec()     # a plugin that needs a file
         for strategy, params in m.strategies.items():
-            b = mi.load_dict(m.spec(**params))
+            b = mi.load_dict({**base, **params})
             assert getattr(b, "sampling", None) == params["sampling"]
         for s in m.sweeps:
             for value in m.parameter(s.axis).sweep:

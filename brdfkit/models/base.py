@@ -12,12 +12,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
-FAMILIES = ("empirical", "physically based")
+FAMILIES = ("empirical", "physically based", "measured")
 #: The key of a spec dict holding what replaces its parameters in RGB variants
 #: (``None``: removed), e.g. a metal's RGB F0 where spectral variants take its
 #: spectrum (:mod:`.metals`); :func:`brdfkit.materials.for_variant` applies it.
 RGB_VARIANTS_KEY = "rgb_variants"
-LOBES = ("diffuse", "mirror-lobe", "half-vector", "microfacet")
+LOBES = ("diffuse", "mirror-lobe", "half-vector", "microfacet", "tabulated")
 
 
 @dataclass(frozen=True)
@@ -25,7 +25,8 @@ class Parameter:
     """One parameter of a model's plugin.
 
     ``kind`` is ``"float"`` (a number), ``"color"`` (a float, an RGB triple, a
-    spectrum or a texture), ``"string"`` (one of ``choices``) or ``"boolean"``;
+    spectrum or a texture), ``"string"`` (one of ``choices``), ``"boolean"`` or
+    ``"file"`` (a path, resolved as Mitsuba resolves files; not traversed);
     ``low`` / ``high`` bound a number (``None``: unbounded), and ``sweep`` lists
     the values a parameter sweep uses (the stability study's axis).
     """
@@ -57,6 +58,8 @@ class Parameter:
             return "one of " + ", ".join(self.choices)
         if self.kind == "boolean":
             return "true or false"
+        if self.kind == "file":
+            return "the path of a file"
         what = "a number" if self.kind == "float" else "a number, RGB or texture"
         if self.low is not None and self.high is not None:
             return f"{what} in [{self.low:g}, {self.high:g}]"
@@ -150,6 +153,11 @@ class Model:
     equivalents: Optional[Callable] = None
     builtin: bool = False
     layered: bool = False
+    #: A spec that loads, for the contract suite, where the plugin's defaults alone do not
+    #: (one that needs a file: ``example()`` writes it and returns the dict).
+    example: Optional[Callable] = None
+    #: The Mitsuba variants its plugin runs in (empty: every one), e.g. RGB only.
+    variants: tuple = ()
 
     def __post_init__(self):
         if self.family not in FAMILIES:
@@ -170,6 +178,8 @@ class Model:
 
         The order is what a user pays in parameters to set and physics to trust, not
         render time (which ``select`` measures separately)."""
+        if self.lobe == "tabulated":
+            return 3          # measured data: a reference, never the simplest model
         if self.lobe == "microfacet":
             return 2
         return 0 if self.lobe == "diffuse" and self.family == "empirical" else 1

@@ -1,0 +1,122 @@
+"""A measured BRDF from the MERL database's binary format, ``type="merl"``.
+
+f(wi, wo) is looked up in the file's table (:mod:`._merl`: 90 x 90 x 180 bins in
+Rusinkiewicz's half/difference angles, theta_h indexed by sqrt(theta_h / 90 degrees))
+with trilinear interpolation between bin centres (a Dr.Jit texture, mirrored at the
+table's ends: f is even in phi_d for an isotropic material, and the table's phi_d
+range [0, pi) is a period of it by reciprocity).  The half/difference angles are
+symmetric in wi and wo, so the lookup is reciprocal by construction.  Unmeasured
+entries (negative in the file) are 0.  One glossy-reflection component.
+
+Parameters
+----------
+filename : str
+    A MERL ``.binary`` file, relative to the scene's folder as Mitsuba resolves files
+    (``mi.file_resolver``).  A file of the wrong size or sizes, a truncated one, one
+    with NaN entries or one with no measured entry is refused with a one-line message
+    naming it.
+sampling : {'cosine', 'uniform'}, default 'cosine'
+    The cosine-weighted or the uniform hemisphere (an importance sampler of the
+    measured lobe is not implemented yet: sharp materials converge slowly).
+
+RGB variants only: the table is RGB, and a spectral variant is refused at load time
+(Mitsuba's upsampling of reflectances expects values in [0, 1], which a BRDF table is
+not).
+
+References: W. Matusik, H. Pfister, M. Brand, L. McMillan, "A data-driven reflectance
+model", SIGGRAPH 2003 (the MERL database and ``BRDFRead.cpp``).
+"""
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from . import _merl
+from ._bases import bsdf_base
+from ._common import PluginParameterError, hemisphere_direction, hemisphere_pdf, sample_record
+
+NAME = "merl"
+VARIANT = mi.variant()
+
+SAMPLINGS = ("cosine", "uniform")
+
+
+def _resolve(props):
+    if "filename" not in props:
+        raise PluginParameterError(NAME, "filename", None, "the path of a MERL .binary file")
+    name = props["filename"]
+    path = str(mi.file_resolver().resolve(name))
+    return name, path
+
+
+def half_diff(wi, wo):
+    """(theta_h, theta_d, phi_d in [0, pi)) of local directions, in Dr.Jit (as
+    :func:`._merl.half_diff`); the angles by atan2, which keeps the digits that acos
+    loses near 0 in float32 (where the sqrt index of theta_h is most sensitive)."""
+    s = wi + wo
+    length = dr.norm(s)
+    h = s / dr.select(length > 0, length, 1.0)
+    th = dr.atan2(dr.sqrt(dr.square(h.x) + dr.square(h.y)), h.z)   # not acos: exact near 0
+    ph = dr.atan2(h.y, h.x)
+    sp, cp = dr.sincos(ph)
+    x = cp * wi.x + sp * wi.y
+    y = -sp * wi.x + cp * wi.y
+    st, ct = dr.sincos(th)
+    dx, dz = ct * x - st * wi.z, st * x + ct * wi.z
+    td = dr.atan2(dr.sqrt(dr.square(dx) + dr.square(y)), dz)
+    pd = dr.atan2(y, dx)
+    pd = dr.select(pd < 0, pd + dr.pi, pd)
+    return th, td, dr.minimum(pd, dr.pi)
+
+
+class Merl(bsdf_base()):
+    """A MERL measured BRDF; see the module docstring."""
+
+    _PLUGIN = NAME
+    _CHOICES = {"sampling": (SAMPLINGS, "cosine")}
+
+    def _load(self, props):
+        if mi.is_spectral:
+            raise PluginParameterError(NAME, "variant", mi.variant(),
+                                       "an RGB variant (the MERL table is RGB)")
+        self.m_filename, path = _resolve(props)
+        try:
+            table = _merl.read(path)
+        except _merl.MerlFormatError as exc:
+            raise PluginParameterError(NAME, "filename", self.m_filename,
+                                       f"a MERL .binary file ({exc.reason})") from None
+        super()._load(props)
+        data = np.nan_to_num(table, nan=0.0).transpose(1, 2, 3, 0)   # (th, td, pd, rgb)
+        self.m_table = mi.Texture3f(mi.TensorXf(np.ascontiguousarray(data, np.float32)),
+                                    filter_mode=dr.FilterMode.Linear,
+                                    wrap_mode=dr.WrapMode.Mirror)
+
+    def _components(self):
+        return [mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide]
+
+    def lookup(self, wi, wo):
+        """f(wi, wo) as a Color3f (no masking)."""
+        th, td, pd = half_diff(wi, wo)
+        pos = mi.Point3f(pd * dr.inv_pi, td * (2 * dr.inv_pi), dr.sqrt(th * (2 * dr.inv_pi)))
+        return mi.Color3f(self.m_table.eval(pos))
+
+    def _eval_pdf(self, ctx, si, wo, active):
+        cos_i, cos_o = mi.Frame3f.cos_theta(si.wi), mi.Frame3f.cos_theta(wo)
+        active = active & (cos_i > 0) & (cos_o > 0)
+        if not ctx.is_enabled(mi.BSDFFlags.GlossyReflection, 0):
+            active = active & False
+        value = mi.Spectrum(self.lookup(si.wi, wo)) * cos_o
+        pdf = hemisphere_pdf(self.m_sampling, wo)
+        return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
+
+    def sample(self, ctx, si, sample1, sample2, active=True):
+        wo = hemisphere_direction(self.m_sampling, mi.Point2f(sample2))
+        bs, weight = sample_record(wo, *self._eval_pdf(ctx, si, wo, active))
+        bs.sampled_type = mi.UInt32(+mi.BSDFFlags.GlossyReflection)
+        return bs, weight
+
+    def to_string(self):
+        return f"Merl[\n  filename = {self.m_filename},\n  sampling = {self.m_sampling}\n]"
+
+
+BSDF = Merl

@@ -1,0 +1,175 @@
+"""The merl plugin and the MERL writer: the format read back from a file written here
+from its specification (not by the project's writer), tabulated analytic models against
+their own eval (the table's interpolation error, measured), albedo and reciprocity
+through the round trip, bad files, and paths relative to the scene."""
+
+import os
+import struct
+
+import numpy as np
+import pytest
+
+import brdfkit
+import mitsuba as mi
+
+from brdfkit.measured import write_merl
+from brdfkit.validate import energy, reciprocity, validate
+
+from ngan_formulas import local_pairs, plugin_f
+
+SCALES = (1.0 / 1500, 1.15 / 1500, 1.66 / 1500)
+
+
+def write_from_the_spec(path, stored):
+    """The format from its specification alone: int32 90, 90, 180, then the stored
+    (unscaled) float64 values, red, green, blue, phi_d fastest."""
+    with open(path, "wb") as f:
+        f.write(struct.pack("<3i", 90, 90, 180))
+        for c in range(3):
+            f.write(np.asarray(stored[c], "<f8").tobytes())
+
+
+def centre_directions(i, j, k):
+    """wi, wo at the centre of bin (i, j, k), from the format's index definitions."""
+    th = ((i + 0.5) / 90) ** 2 * np.pi / 2
+    td = (j + 0.5) / 90 * np.pi / 2
+    pd = (k + 0.5) / 180 * np.pi
+    diff = np.array([np.sin(td) * np.cos(pd), np.sin(td) * np.sin(pd), np.cos(td)])
+    # rotate diff by theta_h about y (phi_h = 0): wi; wo = reflect(wi, h)
+    wi = np.array([np.cos(th) * diff[0] + np.sin(th) * diff[2], diff[1],
+                   -np.sin(th) * diff[0] + np.cos(th) * diff[2]])
+    h = np.array([np.sin(th), 0.0, np.cos(th)])
+    return wi, 2 * wi.dot(h) * h - wi
+
+
+def test_a_file_written_from_the_specification_reads_back_bin_by_bin(tmp_path):
+    i, j, k = np.meshgrid(np.arange(90), np.arange(90), np.arange(180), indexing="ij")
+    stored = np.stack([1 + i + 0.5 * j + 0.25 * k + 40 * c for c in range(3)])
+    path = tmp_path / "spec.binary"
+    write_from_the_spec(path, stored)
+    b = mi.load_dict({"type": "merl", "filename": str(path)})
+    rng = np.random.default_rng(0)
+    picks = [(int(rng.integers(0, 40)), int(rng.integers(1, 40)), int(rng.integers(1, 179)))
+             for _ in range(200)]
+    wi, wo = map(np.array, zip(*(centre_directions(*p) for p in picks)))
+    ok = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)
+    got = np.array(b.lookup(mi.Vector3f(wi[ok].T.astype(np.float32)),
+                            mi.Vector3f(wo[ok].T.astype(np.float32))))
+    want = np.array([[stored[c][tuple(p)] * SCALES[c] for p in np.array(picks)[ok]]
+                     for c in range(3)])
+    # at a bin centre trilinear interpolation returns the bin; float32 directions move
+    # the lookup by ~1e-5 of a bin, and the table changes by at most 1 per bin
+    assert np.allclose(got, want, rtol=1e-4)
+
+
+REFERENCES = {
+    "ggx-0.3": {"type": "roughconductor", "distribution": "ggx", "alpha": 0.3,
+                "material": "none"},
+    "blinnphong-30": {"type": "blinnphong", "exponent": 30, "diffuse_reflectance": 0.3,
+                      "specular_reflectance": 0.5},
+    "orennayar-0.3": {"type": "orennayar", "sigma": 0.3, "reflectance": 0.8},
+}
+#: The relative, cos-weighted L2 error of the table's interpolation over directions up to
+#: 70 degrees, the bound asserted: measured 4e-4 (GGX alpha 0.3), 4e-4 (Blinn-Phong
+#: n 30) and 1e-4 (Oren-Nayar sigma 0.3) on 2026-12-21; the bound leaves 5x.
+INTERPOLATION_RTOL = {"ggx-0.3": 2e-3, "blinnphong-30": 2e-3, "orennayar-0.3": 5e-4}
+
+
+@pytest.fixture(scope="module")
+def tabulated(tmp_path_factory):
+    brdfkit.set_variant("llvm_ad_rgb")
+    folder = tmp_path_factory.mktemp("merl")
+    out = {}
+    for name, spec in REFERENCES.items():
+        path = folder / f"{name}.binary"
+        write_merl(spec, path)
+        out[name] = str(path)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(REFERENCES))
+def test_a_tabulated_model_agrees_with_its_eval_to_the_tables_interpolation_error(
+        tabulated, name):
+    ref = mi.load_dict(REFERENCES[name])
+    merl = mi.load_dict({"type": "merl", "filename": tabulated[name]})
+    wi, wo = local_pairs(20000, seed=7, max_theta=70)
+    f_ref, f_merl = plugin_f(ref, wi, wo), plugin_f(merl, wi, wo)
+    w = wo[:, 2]
+    err = np.sqrt(np.sum(w * (f_merl - f_ref) ** 2) / np.sum(w * f_ref ** 2))
+    assert err < INTERPOLATION_RTOL[name], err
+    # reciprocal by construction: (wo, wi) has the same half/difference angles, phi_d
+    # turned by pi and folded back
+    assert np.allclose(plugin_f(merl, wi, wo), plugin_f(merl, wo, wi), rtol=1e-4, atol=1e-7)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(REFERENCES))
+def test_albedo_and_reciprocity_survive_the_round_trip(tabulated, name):
+    angles = [0, 20, 40, 60]
+    ref = energy.energy(mi.load_dict(REFERENCES[name]), angles=angles)
+    merl = mi.load_dict({"type": "merl", "filename": tabulated[name]})
+    got = energy.energy(merl, angles=angles)
+    a = np.array(ref.figures["channels"]["quadrature"])[:, 0]
+    b = np.array(got.figures["channels"]["quadrature"])[:, 0]
+    assert np.allclose(b, a, rtol=2e-3), (a, b)       # measured: within 5e-4
+    rec = reciprocity.reciprocity(merl)
+    assert rec.verdict != "fail", rec.summary
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_validator_passes_the_merl_plugin_in_both_samplings(tabulated, seed):
+    for sampling in ("cosine", "uniform"):
+        b = mi.load_dict({"type": "merl", "filename": tabulated["blinnphong-30"],
+                          "sampling": sampling})
+        results = validate(b, seed=seed, significance=1e-4)
+        assert not {k: r.summary for k, r in results.items() if r.verdict == "fail"}
+
+
+@pytest.mark.parametrize("damage, needle", [
+    (lambda raw: raw[:8], "shorter than its 12-byte header"),
+    (lambda raw: struct.pack("<3i", 90, 90, 360) + raw[12:], "sizes (90, 90, 360)"),
+    (lambda raw: raw[:-8], "truncated"),
+    (lambda raw: raw + b"\0" * 8, "longer than its table"),
+    (lambda raw: raw[:12] + np.full(3 * 90 * 90 * 180, -1.0, "<f8").tobytes(),
+     "no measured entry"),
+    (lambda raw: raw[:12] + np.full(3 * 90 * 90 * 180, np.nan, "<f8").tobytes(), "NaN"),
+])
+def test_a_bad_file_is_one_line_naming_the_file_and_what_is_wrong(tmp_path, damage, needle):
+    good = tmp_path / "good.binary"
+    write_from_the_spec(good, np.ones((3, 90, 90, 180)))
+    bad = tmp_path / "bad.binary"
+    bad.write_bytes(damage(good.read_bytes()))
+    with pytest.raises(RuntimeError) as err:
+        mi.load_dict({"type": "merl", "filename": str(bad)})
+    msg = str(err.value).strip().splitlines()[-1]
+    assert "merl: parameter filename=" in msg and "bad.binary" in msg and needle in msg, msg
+
+
+def test_a_missing_file_and_no_filename_are_refused():
+    with pytest.raises(RuntimeError, match="filename.*no-such"):
+        mi.load_dict({"type": "merl", "filename": "no-such.binary"})
+    with pytest.raises(RuntimeError, match="merl: parameter filename"):
+        mi.load_dict({"type": "merl"})
+
+
+def test_filename_is_relative_to_the_scenes_folder(tmp_path):
+    write_from_the_spec(tmp_path / "m.binary", np.full((3, 90, 90, 180), 150.0))
+    (tmp_path / "m.xml").write_text('<bsdf version="3.0.0" type="merl">'
+                                    '<string name="filename" value="m.binary"/></bsdf>')
+    cwd = os.getcwd()
+    os.chdir("/")
+    try:
+        bsdf = mi.load_file(str(tmp_path / "m.xml"))
+    finally:
+        os.chdir(cwd)
+    f = np.array(bsdf.lookup(mi.Vector3f(0, 0, 1), mi.Vector3f(0.6, 0, 0.8))).ravel()
+    assert np.allclose(f, [150 * s for s in SCALES], rtol=1e-6)
+
+
+def test_spectral_variants_are_refused_naming_the_way_out(tmp_path):
+    write_from_the_spec(tmp_path / "m.binary", np.ones((3, 90, 90, 180)))
+    brdfkit.set_variant("llvm_ad_spectral")
+    with pytest.raises(RuntimeError, match="an RGB variant"):
+        mi.load_dict({"type": "merl", "filename": str(tmp_path / "m.binary")})
