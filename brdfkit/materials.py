@@ -122,6 +122,70 @@ def for_variant(spec, variant=None):
     return out
 
 
+def file_parameters(spec):
+    """The names of the parameters of ``spec`` (a ``mi.load_dict`` dict) that its model
+    declares as files (kind ``"file"``: a measured table, say)."""
+    model = _models.model_of(spec) if isinstance(spec, dict) else None
+    return [p.name for p in (model.parameters if model else ()) if p.kind == "file"
+            and isinstance(spec.get(p.name), str)]
+
+
+def _absolute_files(spec, base_dir):
+    """``spec`` with its file parameters made absolute, relative to ``base_dir`` (default:
+    the working directory), so that a report's workers and its scenes' XML (written
+    elsewhere) find them.  A file that does not exist is a ParameterError naming it."""
+    names = file_parameters(spec)
+    if not names:
+        return spec
+    out = dict(spec)
+    for name in names:
+        path = out[name]
+        if not os.path.isabs(path):
+            path = os.path.abspath(os.path.join(base_dir or os.getcwd(), path))
+        if not os.path.isfile(path):
+            where = f" (relative to {base_dir})" if base_dir else ""
+            raise ParameterError(f"{spec['type']}.{name}", spec[name], f"an existing file{where}")
+        out[name] = path
+    return out
+
+
+_DIGESTS = {}
+
+
+def file_digests(obj):
+    """``{path: sha256}`` of every file parameter in the material specs found anywhere in
+    ``obj`` (nested dicts and lists: a job's parameters), read once per (path, size,
+    mtime) in this process: what makes a report job's hash follow the file's content."""
+    import hashlib
+    found = {}
+
+    def walk(x):
+        if isinstance(x, dict):
+            for name in file_parameters(x) if isinstance(x.get("type"), str) else ():
+                found[x[name]] = None
+            for v in x.values():
+                walk(v)
+        elif isinstance(x, (list, tuple)):
+            for v in x:
+                walk(v)
+    walk(obj)
+    for path in found:
+        try:
+            st = os.stat(path)
+        except OSError:
+            found[path] = "missing"
+            continue
+        key = (path, st.st_size, st.st_mtime_ns)
+        if key not in _DIGESTS:
+            h = hashlib.sha256()
+            with open(path, "rb") as f:
+                for block in iter(lambda: f.read(1 << 20), b""):
+                    h.update(block)
+            _DIGESTS[key] = h.hexdigest()
+        found[path] = _DIGESTS[key]
+    return found
+
+
 def spec_key(spec):
     """The canonical text of a material spec: equal specs (dicts in any key order, or
     the same XML text) have equal keys.  What deduplicating by BSDF compares.
@@ -233,7 +297,7 @@ JSON dict with a "type", or an XML file with a <bsdf> (FILE.xml, or FILE.xml#id 
 of several)
     """
     if isinstance(text, dict):
-        return _from_dict(text)
+        return _from_dict(text, base_dir)
     text = str(text).strip()
     if text in CATALOG:
         return Material(text, catalog()[text][0])
@@ -242,7 +306,7 @@ of several)
             spec = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ParameterError("material", text, f"valid JSON ({exc})") from None
-        return _from_dict(spec)
+        return _from_dict(spec, base_dir)
     path, _, wanted = text.rpartition("#") if ".xml#" in text.lower() else (text, "", "")
     if path.lower().endswith(".xml"):
         return _from_xml_file(text, path, wanted or None, base_dir)
@@ -251,12 +315,13 @@ of several)
     raise ParameterError("material", text, _ALLOWED)
 
 
-def _from_dict(spec):
+def _from_dict(spec, base_dir=None):
     if is_xml_spec(spec) and set(spec) == {XML_KEY}:       # a Material.spec, round-tripped
         el = _parse_xml_text(spec[XML_KEY], "material")
         return Material(el.get("type", "bsdf"), dict(spec))
     if not isinstance(spec, dict) or not isinstance(spec.get("type"), str):
         raise ParameterError("material", spec, "a dict with a string \"type\" key")
+    spec = _absolute_files(spec, base_dir)
     args = ", ".join(f"{k}={v}" for k, v in spec.items() if k != "type" and
                      not isinstance(v, dict))
     return Material(f"{spec['type']}({args})" if args else spec["type"], spec)

@@ -129,3 +129,37 @@ def half_diff(wi, wo):
     td = np.arccos(np.clip(dz, -1, 1))
     pd = np.mod(np.arctan2(y, dx), np.pi)
     return th, td, pd
+
+
+def nearest(table, theta_h, theta_d, phi_d):
+    """``table`` (3, 90, 90, 180) at the bins holding those angles (numpy; no
+    interpolation), (3, ...)."""
+    i = np.clip((np.sqrt(np.clip(theta_h, 0, None) / (np.pi / 2)) * SIZES[0]).astype(int),
+                0, SIZES[0] - 1)
+    j = np.clip((theta_d / (np.pi / 2) * SIZES[1]).astype(int), 0, SIZES[1] - 1)
+    k = np.clip((np.mod(phi_d, np.pi) / np.pi * SIZES[2]).astype(int), 0, SIZES[2] - 1)
+    return table[:, i, j, k]
+
+
+#: The importance sampler's grid: incident angles (its parameter), then outgoing theta
+#: and phi - phi_i folded into [0, pi] (an isotropic BRDF is even in it), as nodes.
+SAMPLER_GRID = (32, 64, 64)
+
+
+def sampler_density(table):
+    """(density, theta_i nodes): the importance sampler's unnormalised density over
+    (u, v) = ((phi_o - phi_i)/pi folded, theta_o/(pi/2)) per incident angle node, the
+    channel mean of f cos(theta_o) sin(theta_o) (nearest bin) plus a tenth of the
+    cosine density's (so that no direction the table leaves at 0 is unreachable)."""
+    n_i, n_t, n_p = SAMPLER_GRID
+    ti = np.linspace(0, np.pi / 2, n_i)
+    to = np.linspace(0, np.pi / 2, n_t)
+    pr = np.linspace(0, np.pi, n_p)
+    TI, TO, PR = np.meshgrid(ti, to, pr, indexing="ij")
+    wi = np.stack([np.sin(TI), np.zeros_like(TI), np.cos(TI)], -1)
+    wo = np.stack([np.sin(TO) * np.cos(PR), np.sin(TO) * np.sin(PR), np.cos(TO)], -1)
+    f = np.nan_to_num(nearest(table, *half_diff(wi, wo)), nan=0.0).mean(axis=0)
+    jac = np.cos(TO) * np.sin(TO)
+    mean = np.maximum(f.mean(axis=(1, 2), keepdims=True), 1e-12)
+    density = f * jac + 0.1 * mean * jac
+    return density.astype(np.float32), ti

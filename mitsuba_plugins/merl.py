@@ -15,9 +15,14 @@ filename : str
     (``mi.file_resolver``).  A file of the wrong size or sizes, a truncated one, one
     with NaN entries or one with no measured entry is refused with a one-line message
     naming it.
-sampling : {'cosine', 'uniform'}, default 'cosine'
-    The cosine-weighted or the uniform hemisphere (an importance sampler of the
-    measured lobe is not implemented yet: sharp materials converge slowly).
+sampling : {'cosine', 'uniform', 'importance'}, default 'cosine'
+    The cosine-weighted or the uniform hemisphere, or ``importance``: a tabulated
+    density of the measured lobe, f cos(theta_o) from the table (nearest bin, channel
+    mean) plus a tenth of the cosine density's, on a grid of 32 incident angles x 64
+    theta_o x 64 (phi_o - phi_i folded into [0, pi], the sign drawn from the first
+    random number), sampled by Mitsuba's ``MarginalContinuous2D1`` (bilinear in each
+    grid, linear in theta_i).  Its pdf is that of the sampler itself, exactly, so the
+    weight f cos / pdf is unbiased whatever the fit of density to lobe.
 
 RGB variants only: the table is RGB, and a spectral variant is refused at load time
 (Mitsuba's upsampling of reflectances expects values in [0, 1], which a BRDF table is
@@ -38,7 +43,7 @@ from ._common import PluginParameterError, hemisphere_direction, hemisphere_pdf,
 NAME = "merl"
 VARIANT = mi.variant()
 
-SAMPLINGS = ("cosine", "uniform")
+SAMPLINGS = ("cosine", "uniform", "importance")
 
 
 def _resolve(props):
@@ -69,6 +74,13 @@ def half_diff(wi, wo):
     return th, td, dr.minimum(pd, dr.pi)
 
 
+def _solid_angle(pdf_uv, theta_o):
+    """A density over (u, v) = (folded phi / pi, theta_o / (pi/2)) as one over solid
+    angle: / (pi * pi/2 * sin(theta_o) * 2 sides), clamped where sin(theta_o) -> 0."""
+    return dr.minimum(pdf_uv / (dr.square(dr.pi) * dr.maximum(dr.sin(theta_o), 1e-7)),
+                      3.4028234663852886e38)
+
+
 class Merl(bsdf_base()):
     """A MERL measured BRDF; see the module docstring."""
 
@@ -86,6 +98,10 @@ class Merl(bsdf_base()):
             raise PluginParameterError(NAME, "filename", self.m_filename,
                                        f"a MERL .binary file ({exc.reason})") from None
         super()._load(props)
+        if self.m_sampling == "importance":
+            density, nodes = _merl.sampler_density(table)
+            self.m_sampler = mi.MarginalContinuous2D1(density, [nodes.tolist()],
+                                                      normalize=True)
         data = np.nan_to_num(table, nan=0.0).transpose(1, 2, 3, 0)   # (th, td, pd, rgb)
         self.m_table = mi.Texture3f(mi.TensorXf(np.ascontiguousarray(data, np.float32)),
                                     filter_mode=dr.FilterMode.Linear,
@@ -100,17 +116,47 @@ class Merl(bsdf_base()):
         pos = mi.Point3f(pd * dr.inv_pi, td * (2 * dr.inv_pi), dr.sqrt(th * (2 * dr.inv_pi)))
         return mi.Color3f(self.m_table.eval(pos))
 
+    def _angles(self, wi, wo):
+        """theta_i, theta_o and |phi_o - phi_i| folded into [0, pi]."""
+        ti = dr.atan2(dr.sqrt(dr.square(wi.x) + dr.square(wi.y)), wi.z)
+        to = dr.atan2(dr.sqrt(dr.square(wo.x) + dr.square(wo.y)), wo.z)
+        d = dr.abs(dr.atan2(wo.y, wo.x) - dr.atan2(wi.y, wi.x))
+        return ti, to, dr.select(d > dr.pi, dr.two_pi - d, d)
+
+    def _importance_pdf(self, wi, wo):
+        """The importance sampler's solid-angle density at wo: its (u, v) density over
+        2 pi^2/2 sin(theta_o) (u = folded phi over pi, v = theta_o over pi/2, the
+        fold halving it)."""
+        ti, to, d = self._angles(wi, wo)
+        pdf_uv = self.m_sampler.eval(mi.Point2f(d * dr.inv_pi, to * (2 * dr.inv_pi)), [ti])
+        return _solid_angle(pdf_uv, to)
+
     def _eval_pdf(self, ctx, si, wo, active):
         cos_i, cos_o = mi.Frame3f.cos_theta(si.wi), mi.Frame3f.cos_theta(wo)
         active = active & (cos_i > 0) & (cos_o > 0)
         if not ctx.is_enabled(mi.BSDFFlags.GlossyReflection, 0):
             active = active & False
         value = mi.Spectrum(self.lookup(si.wi, wo)) * cos_o
-        pdf = hemisphere_pdf(self.m_sampling, wo)
+        if self.m_sampling == "importance":
+            pdf = self._importance_pdf(si.wi, wo)
+        else:
+            pdf = hemisphere_pdf(self.m_sampling, wo)
         return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
 
+    def _sample_importance(self, wi, sample1, sample2):
+        ti = dr.atan2(dr.sqrt(dr.square(wi.x) + dr.square(wi.y)), wi.z)
+        pt, _ = self.m_sampler.sample(sample2, [ti])
+        to, d = pt.y * (dr.pi / 2), pt.x * dr.pi
+        phi = dr.atan2(wi.y, wi.x) + dr.select(sample1 < 0.5, d, -d)
+        st, ct = dr.sincos(to)
+        sp, cp = dr.sincos(phi)
+        return mi.Vector3f(st * cp, st * sp, ct)
+
     def sample(self, ctx, si, sample1, sample2, active=True):
-        wo = hemisphere_direction(self.m_sampling, mi.Point2f(sample2))
+        if self.m_sampling == "importance":
+            wo = self._sample_importance(si.wi, mi.Float(sample1), mi.Point2f(sample2))
+        else:
+            wo = hemisphere_direction(self.m_sampling, mi.Point2f(sample2))
         bs, weight = sample_record(wo, *self._eval_pdf(ctx, si, wo, active))
         bs.sampled_type = mi.UInt32(+mi.BSDFFlags.GlossyReflection)
         return bs, weight

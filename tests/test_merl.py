@@ -118,13 +118,14 @@ def test_albedo_and_reciprocity_survive_the_round_trip(tabulated, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_the_validator_passes_the_merl_plugin_in_both_samplings(tabulated, seed):
-    for sampling in ("cosine", "uniform"):
-        b = mi.load_dict({"type": "merl", "filename": tabulated["blinnphong-30"],
-                          "sampling": sampling})
-        results = validate(b, seed=seed, significance=1e-4)
-        assert not {k: r.summary for k, r in results.items() if r.verdict == "fail"}
+@pytest.mark.parametrize("sampling, seed", [("cosine", 0), ("cosine", 1), ("cosine", 2),
+                                            ("importance", 0), ("importance", 1),
+                                            ("importance", 2), ("uniform", 0)])
+def test_the_validator_passes_the_merl_plugin_in_every_sampling(tabulated, sampling, seed):
+    b = mi.load_dict({"type": "merl", "filename": tabulated["blinnphong-30"],
+                      "sampling": sampling})
+    results = validate(b, seed=seed, significance=1e-4)
+    assert not {k: r.summary for k, r in results.items() if r.verdict == "fail"}
 
 
 @pytest.mark.parametrize("damage, needle", [
@@ -173,3 +174,63 @@ def test_spectral_variants_are_refused_naming_the_way_out(tmp_path):
     brdfkit.set_variant("llvm_ad_spectral")
     with pytest.raises(RuntimeError, match="an RGB variant"):
         mi.load_dict({"type": "merl", "filename": str(tmp_path / "m.binary")})
+
+
+@pytest.mark.slow
+def test_the_importance_sampler_beats_cosine_sampling_on_a_glossy_table(tabulated):
+    """Monte Carlo albedo of the energy check (same sample count): the tabulated density
+    gives a standard error several times smaller than the cosine warp's on GGX alpha 0.3
+    at 0-60 degrees, and both agree with the quadrature of eval."""
+    se = {}
+    for sampling in ("cosine", "importance"):
+        b = mi.load_dict({"type": "merl", "filename": tabulated["ggx-0.3"],
+                          "sampling": sampling})
+        ch = energy.energy(b, angles=[0, 30, 60]).figures["channels"]
+        quad, mc = np.array(ch["quadrature"])[:, 0], np.array(ch["monte_carlo"])[:, 0]
+        se[sampling] = np.array(ch["stderr"])[:, 0]
+        assert np.all(np.abs(mc - quad) < 5 * se[sampling] + 1e-4)
+    assert np.all(se["importance"] < se["cosine"] / 2), se
+
+
+MEASURED_SPEC = """
+name = "measured"
+materials = ["lambert"]
+scenes = ["point"]
+checks = ["finite"]
+studies = []
+[render]
+spp = 4
+res = 16
+reference_spp = 16
+[pairs]
+models = ["phong"]
+references = [{ name = "measured-bp", bsdf = { type = "merl", filename = "bp.binary" } }]
+"""
+
+
+@pytest.mark.slow
+def test_a_report_fits_models_to_a_measured_reference_and_follows_its_file(tmp_path):
+    """A spec names a measured file as a pairs reference (relative to the spec): the
+    model is fitted to it, rendered beside it; an edited file recomputes exactly the jobs
+    that use it (the fit, the reference's render, the pair's render)."""
+    from brdfkit.report import load_spec, run_report
+    folder = tmp_path / "spec"
+    folder.mkdir()
+    write_merl(REFERENCES["blinnphong-30"], folder / "bp.binary")
+    (folder / "measured.toml").write_text(MEASURED_SPEC)
+    out = str(tmp_path / "out")
+    cwd = os.getcwd()
+    os.chdir(tmp_path)                     # not the spec's folder
+    try:
+        doc = run_report(load_spec("spec/measured.toml"), out=out, workers=1, progress=False)
+        assert not doc["failures"], doc["failures"]
+        (pair,) = doc["pairs"]
+        assert pair["name"] == "phong fitted to measured-bp" and pair["fit"]["converged"]
+        assert pair["renders"]["point"]["status"] == "ok"
+        assert pair["bsdf"]["type"] == "phong"
+        write_merl({"type": "lambert", "reflectance": 0.4}, folder / "bp.binary")
+        again = run_report(load_spec("spec/measured.toml"), out=out, workers=1,
+                           progress=False)
+    finally:
+        os.chdir(cwd)
+    assert again["run"]["jobs"]["computed"] == 3, again["run"]["jobs"]

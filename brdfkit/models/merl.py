@@ -41,9 +41,9 @@ MODEL = Model(
     parameters=(
         Parameter("filename", "file", "", "a MERL .binary file"),
         Parameter("sampling", "string", "cosine", "the sampling strategy",
-                  choices=("cosine", "uniform")),
+                  choices=("cosine", "uniform", "importance")),
     ),
-    strategies={"lobe": {"sampling": "cosine"}, "cosine": {"sampling": "cosine"},
+    strategies={"lobe": {"sampling": "importance"}, "cosine": {"sampling": "cosine"},
                 "uniform": {"sampling": "uniform"}},
     example=example,
     variants=("scalar_rgb", "llvm_ad_rgb", "cuda_ad_rgb"),      # the table is RGB

@@ -32,14 +32,19 @@ import traceback
 
 from .. import __version__
 from ..io import MANIFEST, make_public_dir, verify_manifest, warn, write_manifest
+from ..materials import file_digests
 from ..plugins import ensure_variant
 
 KINDS = ("check", "profile", "reference", "render", "fit", "pair", "part", "study")
 
 
 def job_hash(kind, params, deps=()):
+    """The job's content hash: its kind, parameters, dependencies, brdfkit's version, and
+    the content of every file its materials name (a measured table: an edited file
+    recomputes what uses it)."""
     blob = json.dumps({"kind": kind, "params": params, "deps": sorted(deps),
-                       "brdfkit": __version__}, sort_keys=True, default=str)
+                       "brdfkit": __version__, "files": file_digests(params)},
+                      sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
