@@ -273,6 +273,13 @@ def _study_settings(args):
                 "max_theta": args.max_theta, "fit_kd": args.fit_kd, "model": args.model,
                 "space": args.space, "scene": scene, "spp": args.spp, "res": args.res,
                 "iterations": args.iterations, "reference_spp": args.reference_spp}
+    if args.study == "measured":
+        from .studies.measured import measured_materials
+        scene = tuple(args.scene) if args.scene else None
+        return {"references": measured_materials(args.references),
+                "models": tuple(args.model or ()), "metric": args.metric,
+                "max_theta": args.max_theta, "scene": scene, "res": args.res,
+                "reference_spp": args.reference_spp, "tolerance": args.tolerance}
     from .studies.base import check_scene
     for scene in args.scene:            # a bad --scene fails here, before any work
         check_scene(lambda field: "--scene", "scene", scene)
@@ -433,7 +440,7 @@ def build_parser():
     _add_import(p)
     p.set_defaults(func=cmd_report)
 
-    p = sub.add_parser("study", help="studies: convergence, stability, fit, select")
+    p = sub.add_parser("study", help="studies: convergence, stability, fit, select, measured")
     studies = p.add_subparsers(dest="study", required=True, parser_class=_Parser)
     common = _Parser(add_help=False)
     _add_variant(common)
@@ -498,6 +505,22 @@ def build_parser():
     q.add_argument("--repeats", type=_positive_int("--repeats", 1),
                    help="timed renders per code path and scene (default 2)")
     q.add_argument("references", nargs="+", metavar="REFERENCE")
+    q = studies.add_parser("measured", parents=[common],
+                           help="every model fitted to measured materials (MERL files or "
+                                "folders), ranked as Ngan et al. did")
+    q.add_argument("--model", action="append", metavar="NAME",
+                   help="a model to fit (repeatable; default: every model with a fit)")
+    q.add_argument("--metric", choices=("cuberoot", "log", "l2"), default="cuberoot",
+                   help="the fit's error: Ngan et al.'s cube root (default), log or l2")
+    q.add_argument("--max-theta", type=float, default=80.0, metavar="DEG")
+    q.add_argument("--scene", action="append", metavar="S",
+                   help="a scene for the image errors and the select matrix (repeatable)")
+    q.add_argument("--res", type=_positive_int("--res", 4, 4096), default=32)
+    q.add_argument("--reference-spp", type=_positive_int("--reference-spp", 1, 1 << 20),
+                   default=256, help="spp of the converged renders (default 256)")
+    q.add_argument("--tolerance", type=_nonneg_float("--tolerance"), default=2.0,
+                   help="mean ΔE2000 (noise removed) a model may differ by (default 2)")
+    q.add_argument("references", nargs="+", metavar="FOLDER|FILE|MATERIAL")
     for q in (p,):
         q.set_defaults(func=cmd_study)
     return parser

@@ -6,6 +6,8 @@ report folder.  The studies (:mod:`brdfkit.studies`) compute; the report owns ev
 page, so no study imports :mod:`brdfkit.report`.
 """
 
+import os
+
 from ..studies.fit import fitted_params, reference_alpha
 from .markup import DE_FMT, esc, figures_html, num
 
@@ -399,5 +401,42 @@ def _gain_text(d):
     return f"gain {gain}" if d.get("significant", True) else f"no significant gain ({gain})"
 
 
+def measured(data, out):
+    """Ngan et al.'s table: per material the models closest first with their fit errors,
+    the median ranks, the errors' chart and, with scenes, the select matrix."""
+    err = {(f["reference"], f["model"]): f for f in data.get("fits", [])}
+    rows = []
+    for ref, order in (data.get("ranks") or {}).items():
+        cells = []
+        for m in order:
+            f = err.get((ref, m)) or {}
+            shown = (num(f.get("error"), ".2g") if f.get("converged") else
+                     f"<span class='error'>not converged</span>")
+            images = "".join(f" · {esc(os.path.basename(sc))} ΔE {num(v.get('noise_free'), DE_FMT)}"
+                             for sc, v in (f.get("images") or {}).items())
+            cells.append(f"{esc(m)} {shown}<small>{images}</small>")
+        rows.append(f"<tr><th>{esc(ref)}</th><td>{'<br>'.join(cells)}</td></tr>")
+    med = data.get("median_rank") or {}
+    ranks = ", ".join(f"{esc(m)} {num(r, 'g')}" for m, r in sorted(med.items(),
+                                                                   key=lambda x: x[1]))
+    sel = "".join(f"<tr><th>{esc(c['reference'])}</th><td>{esc(os.path.basename(c['scene']))}"
+                  f"</td><td>{esc(c.get('simplest') or 'none')}</td><td>"
+                  f"{esc(c.get('closest') or '-')} (ΔE {num(c.get('closest_error'), DE_FMT)})"
+                  f"</td></tr>" for c in data.get("select", []))
+    select_table = (f"<h3>Simplest model within ΔE {num(data.get('tolerance'), 'g')}</h3>"
+                    f"<table><tr><th>material</th><th>scene</th><th>simplest</th>"
+                    f"<th>closest</th></tr>{sel}</table>") if sel else ""
+    return (f"<h2 id='study-measured'>Study: models fitted to measured materials "
+            f"({esc(data.get('metric'))} error)</h2>"
+            f"<p class='note'>Every model fitted in BRDF space to each material (its whole "
+            f"parameter set, incidences up to {num(data.get('max_theta'), 'g')}°), the "
+            f"error relative to the material's own measure; models closest first. Median "
+            f"rank over the materials (Ngan et al. 2005): {ranks}.</p>"
+            f"<table><tr><th>material</th><th>models, closest first (fit error; image "
+            f"ΔE2000 with the noise removed)</th></tr>{''.join(rows)}</table>"
+            f"{figures_html(data.get('files'))}{select_table}")
+
+
 #: ``{study name: fn(data, out) -> HTML section}``
-PAGES = {"convergence": convergence, "stability": stability, "fit": fit, "select": select}
+PAGES = {"convergence": convergence, "stability": stability, "fit": fit, "select": select,
+         "measured": measured}

@@ -8,6 +8,8 @@
   reference by Dr.Jit AD, in BRDF space or in image space (differentiable rendering);
 * :mod:`.select`: the least model each scene needs within a colour tolerance, per
   reference and scene, by time to a noise target;
+* :mod:`.measured`: every model fitted to measured materials (MERL files), ranked
+  per material and by median rank (Ngan et al. 2005), and their image errors;
 * :mod:`.cost`: what a rendering costs (seconds per sample, time to error, bias,
   crossover), shared by convergence and select.
 
@@ -39,7 +41,7 @@ report (:mod:`brdfkit.report.study_pages`): no study imports :mod:`brdfkit.repor
 import importlib
 from collections.abc import Mapping
 
-NAMES = ("convergence", "stability", "fit", "select")
+NAMES = ("convergence", "stability", "fit", "select", "measured")
 
 
 def module(name):

@@ -241,13 +241,30 @@ def tint_factors(model, params, tint):
     return [k / t if t > 1 else k for k, t in zip(tint, totals)]
 
 
+#: The fit's error measures (``metric``): ``l2``, the cos(theta_i)-weighted L2 distance
+#: of f cos(theta_o); and Ngan et al.'s compressed forms, the same distance of
+#: c(f cos(theta_o) cos(theta_i)) with c the cube root (``cuberoot``, their choice:
+#: it keeps a sharp peak from outweighing the rest of the lobe) or log(1 + x) (``log``).
+#: Each is relative: divided by the same measure of the reference against zero.
+METRICS = ("l2", "cuberoot", "log")
+_CUBE_EPS = 1e-6          # (x + eps)^(1/3): a finite derivative at x = 0
+
+
+def _compress(x, metric):
+    if metric == "cuberoot":
+        return dr.power(dr.maximum(x, 0.0) + _CUBE_EPS, 1 / 3) - _CUBE_EPS ** (1 / 3)
+    return dr.log(1 + dr.maximum(x, 0.0))
+
+
 def fit_one(reference_material, max_theta=60.0, fit_kd=False, incidences=8, n_out=4096,
-            seed=0, model=models.DEFAULT_FIT):
-    """Fit the registered empirical ``model`` (:func:`fit_model`) to one reference;
-    returns the fit record: ``model``, ``params`` (the fitted and held parameters,
-    each also at the top level under its own name), ``tint``, ``fitted_bsdf``,
-    ``predicted`` (the model's parameters for the reference's roughness), the loss,
-    convergence and the residual curve."""
+            seed=0, model=models.DEFAULT_FIT, metric="l2"):
+    """Fit the registered ``model`` (:func:`fit_model`) to one reference under
+    ``metric`` (one of :data:`METRICS`); returns the fit record: ``model``, ``params``
+    (the fitted and held parameters), ``tint``, ``fitted_bsdf``, ``predicted`` (the
+    model's parameters for the reference's roughness), the loss (``error``, relative,
+    in ``metric``), convergence and the residual curve."""
+    if metric not in METRICS:
+        raise ParameterError("metric", metric, "one of " + ", ".join(METRICS))
     from scipy.optimize import minimize
     m = fit_model(model)
     ref = reference_material.load()
@@ -273,7 +290,12 @@ def fit_one(reference_material, max_theta=60.0, fit_kd=False, incidences=8, n_ou
     params = mi.traverse(bsdf)
     keys = {p.name: p.key for p in m.fit.free if p.name in free_names}
     ctx = mi.BSDFContext()
-    norm = float(np.sum(v * w * g_ref ** 2))
+    if metric == "l2":
+        norm = float(np.sum(v * w * g_ref ** 2))
+    else:
+        cos_i, vv = mi.Float(w.astype(np.float32)), mi.Float(v.astype(np.float32))
+        ref_c = _compress(target * cos_i, metric)
+        norm = float(dr.sum(vv * ref_c * ref_c)[0])
     scale = norm or 1.0
 
     def loss_and_grad(x):
@@ -283,8 +305,13 @@ def fit_one(reference_material, max_theta=60.0, fit_kd=False, incidences=8, n_ou
         params.update()
         g = bsdf.eval(ctx, si, wo_)
         channels = [g[c] for c in range(len(g))] if hasattr(g, "__len__") else [g]
-        diff = sum(channels) / len(channels) - target
-        loss = dr.sum(weight * diff * diff) / scale
+        mean = sum(channels) / len(channels)
+        if metric == "l2":
+            diff = mean - target
+            loss = dr.sum(weight * diff * diff) / scale
+        else:
+            diff = _compress(mean * cos_i, metric) - ref_c
+            loss = dr.sum(vv * diff * diff) / scale
         dr.backward(loss)
         d = {n: float(dr.grad(params[keys[n]])[0]) for n in keys}
         return float(loss[0]), layout.gradient(x, d)
@@ -303,7 +330,7 @@ def fit_one(reference_material, max_theta=60.0, fit_kd=False, incidences=8, n_ou
             reason = reason or f"the fitted parameters are not a valid {m.name}"
     return fit_record(reference_material, m, values, tint, spec, predicted, res, reason,
                       curve_t, residual, max_theta=max_theta, reference_alpha=alpha,
-                      at_bound=at_bound(res.x, layout.bounds, layout.names))
+                      at_bound=at_bound(res.x, layout.bounds, layout.names), metric=metric)
 
 
 def fit_record(reference_material, model, values, tint, spec, predicted, res, reason,

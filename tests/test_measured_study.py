@@ -1,0 +1,113 @@
+"""The measured study (Ngan et al.'s question): a model fitted to a tabulation of itself
+comes first and recovers its parameters; ranks and median ranks from known errors; the
+command line on a folder; a report runs it as one job per (material, model)."""
+
+import json
+import os
+
+import pytest
+
+import brdfkit
+from brdfkit import cli
+from brdfkit.measured import write_merl
+from brdfkit.studies import measured
+from brdfkit.studies.measured import Config, measured_materials
+
+WARD = {"type": "ward", "alpha": 0.2, "diffuse_reflectance": 0.3, "specular_reflectance": 0.5}
+
+
+@pytest.fixture(scope="module")
+def tables(tmp_path_factory):
+    brdfkit.set_variant("llvm_ad_rgb")
+    folder = tmp_path_factory.mktemp("tables")
+    write_merl(WARD, folder / "ward-0.2.binary")
+    write_merl({"type": "orennayar", "sigma": 0.2, "reflectance": 0.7},
+               folder / "orennayar-0.2.binary")
+    return folder
+
+
+@pytest.mark.slow
+def test_a_model_fitted_to_a_tabulation_of_itself_ranks_first_and_recovers_itself(tables):
+    refs = measured_materials([str(tables)])
+    assert [r.name for r in refs] == ["orennayar-0.2", "ward-0.2"]
+    data = measured.run(Config(references=refs, models=("lambert", "phong", "ward",
+                                                        "orennayar")))
+    assert data["ranks"]["ward-0.2"][0] == "ward"
+    assert data["ranks"]["orennayar-0.2"][0] == "orennayar"
+    fit = next(f for f in data["fits"] if f["reference"] == "ward-0.2" and f["model"] == "ward")
+    assert fit["params"]["alpha"] == pytest.approx(0.2, rel=0.02)
+    assert fit["params"]["specular_reflectance"] == pytest.approx(0.5, rel=0.02)
+    assert fit["params"]["diffuse_reflectance"] == pytest.approx(0.3, rel=0.02)
+    others = [f["error"] for f in data["fits"] if f["reference"] == "ward-0.2" and
+              f["model"] != "ward"]
+    assert fit["error"] < 0.1 * min(others)
+
+
+def test_ranks_and_median_ranks_follow_the_errors_and_a_failed_fit_ranks_last():
+    from brdfkit.materials import Material
+    refs = tuple(Material(n, {"type": "lambert"}) for n in ("a", "b", "c"))
+    config = Config(references=refs, models=("lambert", "phong", "ward"))
+    errors = {"a": {"lambert": 0.3, "phong": 0.1, "ward": 0.2},
+              "b": {"lambert": 0.5, "phong": None, "ward": 0.05},
+              "c": {"lambert": 0.2, "phong": 0.3, "ward": 0.1}}
+    results = [{"reference": r, "model": m, "index": i * 1000 + j, "converged": e is not None,
+                "error": e, "not_converged_reason": None if e is not None else "x",
+                "images": {}}
+               for i, (r, row) in enumerate(errors.items()) for j, (m, e) in enumerate(row.items())]
+    data = measured.merge(config, results)
+    assert data["ranks"] == {"a": ["phong", "ward", "lambert"],
+                             "b": ["ward", "lambert", "phong"],
+                             "c": ["ward", "lambert", "phong"]}
+    assert data["median_rank"] == {"lambert": 2.0, "phong": 3.0, "ward": 1.0}
+    assert data["failures"] == ["phong did not converge on b: x"]
+
+
+@pytest.mark.slow
+def test_the_command_on_a_folder_writes_json_figures_and_a_select_matrix(tables, tmp_path,
+                                                                         capsys):
+    rc = cli.main(["study", "measured", str(tables), "--model", "lambert", "--model", "ward",
+                   "--scene", "point", "--res", "32", "--reference-spp", "128",
+                   "--json", str(tmp_path / "m.json"), "--out", str(tmp_path / "figs")])
+    assert rc == 0, capsys.readouterr()
+    data = json.load(open(tmp_path / "m.json"))
+    assert {f["model"] for f in data["fits"]} == {"lambert", "ward"}
+    assert [(c["reference"], c["scene"]) for c in data["select"]] == [
+        ("orennayar-0.2", "point"), ("ward-0.2", "point")]
+    assert os.path.getsize(tmp_path / "figs" / "measured-median-rank.png") > 1000
+    # Lambert is enough for the Oren-Nayar table there, not for the Ward one
+    sel = {c["reference"]: c for c in data["select"]}
+    assert sel["orennayar-0.2"]["simplest"] == "lambert"
+    assert sel["ward-0.2"]["closest"] == "ward"
+
+
+def test_bad_inputs_are_one_line(tmp_path, capsys):
+    assert cli.main(["study", "measured", str(tmp_path)]) == 2        # no .binary in it
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "a folder holding MERL .binary files" in err[0]
+    assert cli.main(["study", "measured", "lambert", "--model", "nope"]) == 2
+    assert "models with a fit description" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_report_runs_the_study_one_job_per_material_and_model(tables, tmp_path):
+    from brdfkit.report import load_spec, run_report
+    spec = tmp_path / "m.toml"
+    spec.write_text(f"""
+name = "measured"
+materials = ["lambert"]
+scenes = ["point"]
+checks = ["finite"]
+[render]
+spp = 4
+res = 16
+[studies.measured]
+references = ["{tables}"]
+models = ["lambert", "ward"]
+""")
+    doc = run_report(load_spec(str(spec)), out=str(tmp_path / "out"), workers=2,
+                     progress=False)
+    assert not doc["failures"], doc["failures"]
+    data = doc["studies"]["measured"]
+    assert data["ranks"]["ward-0.2"][0] == "ward"
+    html = open(tmp_path / "out" / "index.html").read()
+    assert "study-measured" in html and "Median rank" in html
