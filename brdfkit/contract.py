@@ -12,8 +12,8 @@ figures):
 * **loads**: with its defaults, from a dict; flags, components, a finite ``eval``; every
   traversed name answers ``has_attribute`` (what Mitsuba's C++ side asks);
 * **registry** (a model with a registry entry): the traversed names, defaults and
-  ranges are the registry's, choices read-only codes; a value outside a range is refused at load time naming
-  the parameter; every ``instead_of`` alternative loads and is traversed in place of
+  ranges are the registry's, choices read-only codes; a value outside a range is refused
+  at load time naming the parameter; every ``instead_of`` alternative loads and is traversed in place of
   the parameter it replaces;
 * **bad updates**: a value set through ``mi.traverse`` outside its range (NaN for a
   plugin without a registry entry) is refused by ``params.update()`` and the previous
@@ -303,8 +303,9 @@ def check_bad_updates(spec, model=None):
 
 def check_updates(spec, model=None):
     """A float parameter changed through ``mi.traverse`` (5-15 % up, a value no earlier
-    run used, or down at the top of its range) changes ``eval`` and compiles no new kernel (the parameter is opaque, not a literal
-    baked into the kernel); the value set is the value traversed."""
+    run used, or down at the top of its range) changes ``eval`` and compiles no new
+    kernel (the parameter is opaque, not a literal baked into the kernel); the value set
+    is the value traversed."""
     import drjit as dr
     mi = _mi()
     if _scalar_variant():

@@ -5,7 +5,8 @@ With h = (wi + wo)/|wi + wo| at angles (theta_h, phi_h) in the local frame, nu a
 the exponents along the local x and y axes, Rs and Rd the specular and diffuse
 reflectances (``specular_reflectance``, ``diffuse_reflectance``),
 
-    f_s = sqrt((nu+1)(nv+1)) / (8 pi) cos^e(theta_h) / ((wi . h) max(cos(theta_i), cos(theta_o))) F(wi . h),
+    f_s = sqrt((nu+1)(nv+1)) / (8 pi) cos^e(theta_h) F(wi . h)
+          / ((wi . h) max(cos(theta_i), cos(theta_o))),
     e = nu cos^2(phi_h) + nv sin^2(phi_h),   F(c) = Rs + (1 - Rs)(1 - c)^5,
     f_d = 28 Rd / (23 pi) (1 - Rs) (1 - (1 - cos(theta_i)/2)^5) (1 - (1 - cos(theta_o)/2)^5),
 

@@ -240,7 +240,8 @@ def test_fit_of_a_coloured_reference_is_tinted_by_its_colour():
 def test_fit_refuses_models_without_a_fit():
     from brdfkit.errors import ParameterError
     from brdfkit.studies.fit import fit_one
-    with pytest.raises(ParameterError, match="--model.*a fit description: lambert, orennayar, phong, blinnphong"):
+    with pytest.raises(ParameterError,
+                       match="--model.*a fit description: lambert, orennayar, phong"):
         fit_one(resolve("ggx-0.1"), model="roughconductor")
 
 

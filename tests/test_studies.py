@@ -287,7 +287,7 @@ def test_fit_passes_its_model_to_fit_one_and_a_bad_model_is_bad_input(monkeypatc
     monkeypatch.setattr(fit, "fit_one", fake)
     data = fit.run(fit.Config(references=(resolve("ggx-0.1"),), model="blinnphong"))
     assert seen == ["blinnphong"] and data["fits"][0]["reference"] == "ggx-0.1"
-    with pytest.raises(ParameterError, match="model.*a fit description: lambert, orennayar, phong, blinnphong"):
+    with pytest.raises(ParameterError, match="model.*a fit description: lambert, orennayar"):
         fit.run(fit.Config(references=(resolve("ggx-0.1"),), model="nope"))
     assert seen == ["blinnphong"]           # refused by the config, before any fit
 

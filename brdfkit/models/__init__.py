@@ -152,6 +152,16 @@ def is_microfacet(material, layered=False):
                 (layered or not m.layered))
 
 
+def model_for_file(path):
+    """``(model, parameter name)`` of the registered model whose plugin reads ``path`` (by
+    its ending, :attr:`~.base.Model.file_extensions`), or None."""
+    for m in _REGISTRY.values():
+        if any(str(path).endswith(e) for e in m.file_extensions):
+            name = next(p.name for p in m.parameters if p.kind == "file")
+            return m, name
+    return None
+
+
 def presets():
     """Every model's presets in registry order: ``[(model, preset)]``."""
     return [(m, p) for m in _REGISTRY.values() for p in m.presets]

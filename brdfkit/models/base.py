@@ -158,6 +158,9 @@ class Model:
     example: Optional[Callable] = None
     #: The Mitsuba variants its plugin runs in (empty: every one), e.g. RGB only.
     variants: tuple = ()
+    #: The file name endings its plugin reads (a measured model: ``(".binary",)``), so
+    #: that a study given a file or a folder knows which model takes it.
+    file_extensions: tuple = ()
 
     def __post_init__(self):
         if self.family not in FAMILIES:

@@ -47,4 +47,5 @@ MODEL = Model(
                 "uniform": {"sampling": "uniform"}},
     example=example,
     variants=("scalar_rgb", "llvm_ad_rgb", "cuda_ad_rgb"),      # the table is RGB
+    file_extensions=(".binary",),
 )

@@ -411,8 +411,9 @@ def measured(data, out):
         for m in order:
             f = err.get((ref, m)) or {}
             shown = (num(f.get("error"), ".2g") if f.get("converged") else
-                     f"<span class='error'>not converged</span>")
-            images = "".join(f" · {esc(os.path.basename(sc))} ΔE {num(v.get('noise_free'), DE_FMT)}"
+                     "<span class='error'>not converged</span>")
+            images = "".join(f" · {esc(os.path.basename(sc))} ΔE "
+                             f"{num(v.get('noise_free'), DE_FMT)}"
                              for sc, v in (f.get("images") or {}).items())
             cells.append(f"{esc(m)} {shown}<small>{images}</small>")
         rows.append(f"<tr><th>{esc(ref)}</th><td>{'<br>'.join(cells)}</td></tr>")

@@ -88,7 +88,8 @@ class Config(StudyConfig):
             raise ParameterError(p("fit_kd"), self.fit_kd, "true or false")
         fittable = [m.name for m in models.fittable()]
         if self.model not in fittable:
-            raise ParameterError(p("model"), self.model, "a model with a fit description: " + ", ".join(fittable))
+            raise ParameterError(p("model"), self.model,
+                                 "a model with a fit description: " + ", ".join(fittable))
         if self.space not in SPACES:
             raise ParameterError(p("space"), self.space, "one of " + ", ".join(SPACES))
         if self.scene is not None:

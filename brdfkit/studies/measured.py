@@ -51,29 +51,31 @@ def default_models():
 
 
 def measured_materials(paths, base_dir=None):
-    """Materials from ``paths``: a folder is every ``*.binary`` in it (sorted), a
-    ``.binary`` file one ``merl`` material (named by its file's stem), anything else a
-    material as the command line writes it."""
+    """Materials from ``paths``: a folder is every file in it that a registered measured
+    model reads (:func:`brdfkit.models.model_for_file`: MERL's ``.binary``), sorted; such
+    a file is one material named by its stem; anything else a material as the command
+    line writes it."""
     out = []
     for text in paths:
         full = text if os.path.isabs(text) or base_dir is None else os.path.join(base_dir, text)
         if os.path.isdir(full):
-            files = sorted(f for f in os.listdir(full) if f.endswith(".binary"))
+            files = sorted(f for f in os.listdir(full) if models.model_for_file(f))
             if not files:
                 raise ParameterError("references", text, "a folder holding MERL .binary files")
-            out += [_merl(os.path.join(full, f)) for f in files]
-        elif str(text).endswith(".binary"):
+            out += [_from_file(os.path.join(full, f)) for f in files]
+        elif models.model_for_file(text):
             if not os.path.isfile(full):
                 raise ParameterError("references", text, "an existing MERL .binary file")
-            out.append(_merl(full))
+            out.append(_from_file(full))
         else:
             out.append(resolve(text, base_dir))
     return tuple(out)
 
 
-def _merl(path):
+def _from_file(path):
+    model, param = models.model_for_file(path)
     return Material(os.path.splitext(os.path.basename(path))[0],
-                    {"type": "merl", "filename": os.path.abspath(path)})
+                    model.spec(**{param: os.path.abspath(path)}))
 
 
 @dataclasses.dataclass
@@ -124,8 +126,9 @@ class Config(StudyConfig):
 
     @classmethod
     def report_defaults(cls, materials, settings):
-        """The report's measured materials (``merl``) as references."""
-        return {"references": tuple(m for m in materials if m.kind == "merl")}
+        """The report's measured materials (the registry's measured family) as references."""
+        return {"references": tuple(m for m in materials if
+                                    getattr(models.model_of(m), "family", None) == "measured")}
 
     @classmethod
     def from_settings(cls, settings, materials, seed, prefix=None, base_dir=None):
@@ -137,7 +140,7 @@ class Config(StudyConfig):
             for r in refs:
                 full = r if not isinstance(r, str) or os.path.isabs(r) or base_dir is None \
                     else os.path.join(base_dir, r)
-                if isinstance(r, str) and (r.endswith(".binary") or os.path.isdir(full)):
+                if isinstance(r, str) and (models.model_for_file(r) or os.path.isdir(full)):
                     try:
                         found = measured_materials([r], base_dir)
                     except ParameterError as exc:
