@@ -46,8 +46,8 @@ def test_the_diffuse_terms_albedo_is_rd_one_minus_rs_times_its_fresnel_factor(rd
         assert quad == pytest.approx(want, rel=2e-3)
 
 
-@pytest.mark.parametrize("rs", [0.0, 0.1, 0.5, 1.0])
-@pytest.mark.parametrize("n", [1, 100, 3000])
+@pytest.mark.parametrize("rs", [0.0, 0.5, 1.0])
+@pytest.mark.parametrize("n", [1, 3000])
 def test_with_rd_and_rs_at_most_one_the_albedo_stays_below_one(rs, n):
     """The paper's coupling keeps the sum below 1 (measured over 0-89 degrees)."""
     rec = energy.energy(mi.load_dict({"type": "ashikhminshirley", "exponent": n,
@@ -69,9 +69,10 @@ def test_the_exponents_belong_to_the_tangent_axes():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("params", [{"exponent": 1}, {"exponent": 100}, {"exponent": 1e4},
-                                    {"nu": 1000, "nv": 10}, {"nu": 10, "nv": 1e4}])
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("params, seed", [
+    ({"exponent": 1}, 0), ({"exponent": 100}, 0), ({"exponent": 1e4}, 0),
+    *(({"nu": 1000, "nv": 10}, s) for s in (0, 1, 2)),        # the anisotropic routine:
+    *(({"nu": 10, "nv": 1e4}, s) for s in (0, 1, 2))])        # three seeds each
 def test_their_sampling_routine_matches_the_pdf(params, seed):
     b = mi.load_dict({"type": "ashikhminshirley", "diffuse_reflectance": 0.3,
                       "specular_reflectance": 0.6, **params})

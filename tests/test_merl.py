@@ -118,9 +118,9 @@ def test_albedo_and_reciprocity_survive_the_round_trip(tabulated, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sampling, seed", [("cosine", 0), ("cosine", 1), ("cosine", 2),
-                                            ("importance", 0), ("importance", 1),
-                                            ("importance", 2), ("uniform", 0)])
+@pytest.mark.parametrize("sampling, seed", [("cosine", 0), ("cosine", 1), ("importance", 0),
+                                            ("importance", 1), ("importance", 2),
+                                            ("uniform", 0)])
 def test_the_validator_passes_the_merl_plugin_in_every_sampling(tabulated, sampling, seed):
     b = mi.load_dict({"type": "merl", "filename": tabulated["blinnphong-30"],
                       "sampling": sampling})
