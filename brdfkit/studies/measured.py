@@ -253,12 +253,15 @@ def figures(data, out, prefix="measured"):
         for f in data["fits"]:
             if f["converged"] and f["error"] is not None:
                 grid[refs.index(f["reference"]), names.index(f["model"])] = f["error"]
-        fig, ax = plots.plt.subplots(figsize=(0.55 * len(names) + 1.8, 0.3 * len(refs) + 1.2))
+        fig, ax = plots.plt.subplots(figsize=(0.5 * len(names) + 2.4,
+                                              max(2.4, 0.3 * len(refs) + 1.6)))
         shown = np.log10(np.where(grid > 0, grid, np.nan))
         im = ax.imshow(shown, cmap="viridis", aspect="auto")
-        ax.set_xticks(range(len(names)), names, rotation=45, ha="right", fontsize=6)
-        ax.set_yticks(range(len(refs)), refs, fontsize=6)
-        fig.colorbar(im, ax=ax, label=f"log10 relative error ({data['metric']})")
+        ax.set_xticks(range(len(names)), names, rotation=45, ha="right", fontsize=7)
+        ax.set_yticks(range(len(refs)), refs, fontsize=7)
+        bar = fig.colorbar(im, ax=ax)
+        bar.set_label(f"log10 relative error ({data['metric']})", fontsize=7)
+        bar.ax.tick_params(labelsize=6)
         fig.tight_layout()
         plots.save(fig, os.path.join(out, f"{prefix}-errors.png"))
         files["errors"] = f"{prefix}-errors.png"
