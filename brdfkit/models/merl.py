@@ -16,20 +16,21 @@ from .base import Model, Parameter
 
 
 def example(path=None):
-    """``{"type": "merl", "filename": PATH}`` of a table written once per process at
-    ``path`` (default: the temporary folder): f = 0.2/pi + 0.5 C(n) cos^n(theta_h) per
-    channel scaled by (1, 0.8, 0.6), n = 40, C(n) Blinn-Phong's normalisation."""
+    """``{"type": "merl", "filename": PATH}`` of a table written once at ``path``
+    (default: one file per user in the temporary folder, reused by every process: its
+    content never changes): f = 0.2/pi + 0.5 C(n) cos^n(theta_h) per channel scaled by
+    (1, 0.8, 0.6), n = 40, C(n) Blinn-Phong's normalisation."""
     from mitsuba_plugins import _merl
-    path = path or os.path.join(tempfile.gettempdir(), f"brdfkit-merl-example-{os.getpid()}"
-                                                      f".binary")
+    path = path or os.path.join(tempfile.gettempdir(),
+                                f"brdfkit-merl-example-{os.getuid()}-v1.binary")
     if not (os.path.isfile(path) and os.path.getsize(path) == _merl.FILE_BYTES):
         th, td, pd = _merl.bin_centres()
         n = 40.0
         c = (n + 2) * (n + 4) / (8 * np.pi * (n + 2.0 ** (-n / 2)))
         f = 0.2 / np.pi + 0.5 * c * np.cos(th) ** n
         table = np.stack([f * k for k in (1.0, 0.8, 0.6)])
-        tmp = path + ".part"
-        _merl.write(tmp, table)
+        tmp = f"{path}.part{os.getpid()}"          # concurrent writers: each its own part,
+        _merl.write(tmp, table)                     # the same bytes replace atomically
         os.replace(tmp, path)
     return {"type": "merl", "filename": path}
 
