@@ -321,9 +321,9 @@ def _from_dict(spec, base_dir=None):
         return Material(el.get("type", "bsdf"), dict(spec))
     if not isinstance(spec, dict) or not isinstance(spec.get("type"), str):
         raise ParameterError("material", spec, "a dict with a string \"type\" key")
-    spec = _absolute_files(spec, base_dir)
     args = ", ".join(f"{k}={v}" for k, v in spec.items() if k != "type" and
-                     not isinstance(v, dict))
+                     not isinstance(v, dict))       # named as written (a file as given)
+    spec = _absolute_files(spec, base_dir)
     return Material(f"{spec['type']}({args})" if args else spec["type"], spec)
 
 

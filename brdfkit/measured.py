@@ -34,10 +34,10 @@ def tabulate(bsdf):
     where wi or wo is below the surface.  A JIT variant; the RGB channels of an RGB
     variant (a spectral variant's first three wavelengths are not RGB: refused)."""
     import mitsuba as mi
-    from .testing import _bsdf
+    from .testing import as_bsdf
     if mi.is_spectral:
         raise ParameterError("variant", mi.variant(), "an RGB variant (a MERL table is RGB)")
-    b = _bsdf(bsdf)
+    b = as_bsdf(bsdf)
     th, td, pd = _merl.bin_centres()
     wi, wo = _merl.directions(th.ravel(), td.ravel(), pd.ravel())
     above = (wi[:, 2] > 0) & (wo[:, 2] > 0)

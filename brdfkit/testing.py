@@ -19,7 +19,7 @@ AssertionError: energy: max albedo 1.2000 at 0 deg; albedo > 1 at 0, 6, 12, ...
 from .validate import CHECKS, validate
 
 
-def _bsdf(bsdf):
+def as_bsdf(bsdf):
     """A BSDF object from what the assertions accept: a BSDF, a ``mi.load_dict`` dict,
     or a material as the command line writes it (catalog name, plugin name, inline
     JSON, FILE.xml)."""
@@ -56,7 +56,7 @@ def _bad(rec, strict):
 
 def _assert(name, bsdf, strict=False, **kwargs):
     _check_tolerance(kwargs.get("tolerance"))
-    rec = CHECKS[name](_bsdf(bsdf), **kwargs)
+    rec = CHECKS[name](as_bsdf(bsdf), **kwargs)
     if _bad(rec, strict):
         raise AssertionError(f"{name}: {_shorten(rec.summary)}") from _Details(rec)
 
@@ -98,7 +98,7 @@ def assert_valid_bsdf(bsdf, seed=0, significance=0.01, strict=False, tolerance=N
         from .validate.record import DEFAULT_TOLERANCES
         _check_tolerance(tolerance)
         tolerance = {name: tolerance for name in DEFAULT_TOLERANCES}
-    results = validate(_bsdf(bsdf), seed=seed, significance=significance,
+    results = validate(as_bsdf(bsdf), seed=seed, significance=significance,
                        tolerance=tolerance)
     failed = {k: r for k, r in results.items() if _bad(r, strict)}
     if failed:

@@ -234,3 +234,34 @@ def test_a_report_fits_models_to_a_measured_reference_and_follows_its_file(tmp_p
     finally:
         os.chdir(cwd)
     assert again["run"]["jobs"]["computed"] == 3, again["run"]["jobs"]
+
+
+@pytest.mark.slow
+def test_a_preset_is_compared_with_a_measured_reference_named_in_references(tmp_path):
+    """``[references]`` takes a measured file as inline JSON, relative to the spec."""
+    from brdfkit.report import load_spec, run_report
+    write_merl(REFERENCES["ggx-0.3"], tmp_path / "ggx.binary")
+    (tmp_path / "r.toml").write_text("""
+name = "r"
+materials = ["blinnphong-160"]
+scenes = ["point"]
+checks = ["finite"]
+studies = []
+[render]
+spp = 4
+res = 16
+reference_spp = 16
+[references]
+"blinnphong-160" = '{"type": "merl", "filename": "ggx.binary"}'
+""")
+    cwd = os.getcwd()
+    os.chdir("/")
+    try:
+        doc = run_report(load_spec(str(tmp_path / "r.toml")), out=str(tmp_path / "out"),
+                         workers=1, progress=False)
+    finally:
+        os.chdir(cwd)
+    assert not doc["failures"], doc["failures"]
+    (m,) = doc["materials"]
+    assert m["reference"] == "merl(filename=ggx.binary)"
+    assert m["renders"]["point"]["metrics"]["delta_e2000_mean"] > 0
