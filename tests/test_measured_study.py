@@ -84,6 +84,9 @@ def test_bad_inputs_are_one_line(tmp_path, capsys):
     assert cli.main(["study", "measured", str(tmp_path)]) == 2        # no .binary in it
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "a folder holding MERL .binary files" in err[0]
+    assert cli.main(["study", "measured", str(tmp_path / "nowhere")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "an existing folder of MERL .binary files" in err[0]
     assert cli.main(["study", "measured", "lambert", "--model", "nope"]) == 2
     assert "models with a fit description" in capsys.readouterr().err
 

@@ -67,6 +67,10 @@ def measured_materials(paths, base_dir=None):
             if not os.path.isfile(full):
                 raise ParameterError("references", text, "an existing MERL .binary file")
             out.append(_from_file(full))
+        elif os.sep in str(text) and not str(text).lower().endswith(".xml") and \
+                not str(text).lstrip().startswith("{"):
+            raise ParameterError("references", text, "an existing folder of MERL .binary "
+                                 "files, a .binary file, or a material")
         else:
             out.append(resolve(text, base_dir))
     return tuple(out)
