@@ -20,6 +20,7 @@ import xml.etree.ElementTree as ET
 
 from . import models as _models
 from .errors import ParameterError
+from .io import sha256_file
 from .models.base import RGB_VARIANTS_KEY
 from .variant import DEFAULT_VARIANT
 
@@ -156,7 +157,6 @@ def file_digests(obj):
     """``{path: sha256}`` of every file parameter in the material specs found anywhere in
     ``obj`` (nested dicts and lists: a job's parameters), read once per (path, size,
     mtime) in this process: what makes a report job's hash follow the file's content."""
-    import hashlib
     found = {}
 
     def walk(x):
@@ -177,11 +177,7 @@ def file_digests(obj):
             continue
         key = (path, st.st_size, st.st_mtime_ns)
         if key not in _DIGESTS:
-            h = hashlib.sha256()
-            with open(path, "rb") as f:
-                for block in iter(lambda: f.read(1 << 20), b""):
-                    h.update(block)
-            _DIGESTS[key] = h.hexdigest()
+            _DIGESTS[key] = sha256_file(path)
         found[path] = _DIGESTS[key]
     return found
 

@@ -25,6 +25,7 @@ import numpy as np
 from mitsuba_plugins import _merl
 
 from .errors import ParameterError
+from .io import atomic_write_bytes
 from .validate import query
 
 
@@ -55,24 +56,11 @@ def tabulate(bsdf):
 def write_merl(bsdf, path):
     """Tabulate ``bsdf`` (:func:`tabulate`) and write it as a MERL binary at ``path``;
     returns ``{"path", "measured"}`` (the fraction of bins above the surface).  Writes
-    through a temporary file, so that a killed run leaves no partial table."""
-    table = tabulate(bsdf)
+    atomically (:func:`brdfkit.io.atomic_write_bytes`), so that a killed run leaves no
+    partial table."""
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
+    if not os.path.isdir(os.path.dirname(os.path.abspath(path))):
         raise ParameterError("path", path, "a file in an existing folder")
-    tmp = f"{path}.part{os.getpid()}"
-    try:
-        _merl.write(tmp, table)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    table = tabulate(bsdf)
+    atomic_write_bytes(path, _merl.encode(table))
     return {"path": path, "measured": float(np.isfinite(table[0]).mean())}
-
-
-def _umask():
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

@@ -341,9 +341,10 @@ def _build_lobe_base():
             cos_i, cos_o = mi.Frame3f.cos_theta(si.wi), mi.Frame3f.cos_theta(wo)
             active = active & (cos_i > 0) & (cos_o > 0)
             kd, ks, p_lobe = self._terms(ctx, si, active) if terms is None else terms
-            specular, lobe_pdf = self._lobe(ctx, si, wo, ks, cos_i, cos_o, active)
-            if not ctx.is_enabled(mi.BSDFFlags.GlossyReflection, 1):
-                specular = dr.zeros(mi.UnpolarizedSpectrum)   # a Fresnel lobe is not ~ ks
+            if ctx.is_enabled(mi.BSDFFlags.GlossyReflection, 1):
+                specular, lobe_pdf = self._lobe(ctx, si, wo, ks, cos_i, cos_o, active)
+            else:      # not only ks = 0: a Fresnel-weighted lobe is not proportional to ks
+                specular, lobe_pdf = dr.zeros(mi.UnpolarizedSpectrum), mi.Float(0.0)
             value = self._diffuse(ctx, si, wo, kd, ks, cos_i, cos_o, active) + specular
             if self.m_sampling == "uniform":
                 pdf = mi.Float(dr.inv_two_pi)

@@ -72,18 +72,22 @@ def read(path):
     return np.where(measured, table, np.nan)
 
 
-def write(path, table):
-    """Write ``table`` (3, 90, 90, 180) of BRDF values (NaN: not measured, written as -1)
-    as a MERL binary at ``path``."""
+def encode(table):
+    """The bytes of a MERL binary holding ``table`` (3, 90, 90, 180) of BRDF values (NaN:
+    not measured, written as -1)."""
     table = np.asarray(table, dtype=np.float64)
     if table.shape != (3, *SIZES):
         raise ValueError(f"a MERL table is (3, {SIZES[0]}, {SIZES[1]}, {SIZES[2]}), "
                          f"not {table.shape}")
     raw = table / np.asarray(SCALES).reshape(3, 1, 1, 1)
     raw = np.where(np.isnan(raw), -1.0, raw)
+    return np.asarray(SIZES, "<i4").tobytes() + np.ascontiguousarray(raw, "<f8").tobytes()
+
+
+def write(path, table):
+    """Write ``table`` as a MERL binary at ``path`` (:func:`encode`; not atomic)."""
     with open(path, "wb") as f:
-        f.write(np.asarray(SIZES, "<i4").tobytes())
-        f.write(np.ascontiguousarray(raw, "<f8").tobytes())
+        f.write(encode(table))
 
 
 def bin_centres():

@@ -54,21 +54,26 @@ def _resolve(props):
     return name, path
 
 
+def polar(x, y, z):
+    """The polar angle of (x, y, z) by atan2, which keeps the digits that acos loses near 0
+    in float32 (where the sqrt index of theta_h is most sensitive)."""
+    return dr.atan2(dr.sqrt(dr.square(x) + dr.square(y)), z)
+
+
 def half_diff(wi, wo):
     """(theta_h, theta_d, phi_d in [0, pi)) of local directions, in Dr.Jit (as
-    :func:`._merl.half_diff`); the angles by atan2, which keeps the digits that acos
-    loses near 0 in float32 (where the sqrt index of theta_h is most sensitive)."""
+    :func:`._merl.half_diff`, the polar angles by :func:`polar`)."""
     s = wi + wo
     length = dr.norm(s)
     h = s / dr.select(length > 0, length, 1.0)
-    th = dr.atan2(dr.sqrt(dr.square(h.x) + dr.square(h.y)), h.z)   # not acos: exact near 0
+    th = polar(h.x, h.y, h.z)
     ph = dr.atan2(h.y, h.x)
     sp, cp = dr.sincos(ph)
     x = cp * wi.x + sp * wi.y
     y = -sp * wi.x + cp * wi.y
     st, ct = dr.sincos(th)
     dx, dz = ct * x - st * wi.z, st * x + ct * wi.z
-    td = dr.atan2(dr.sqrt(dr.square(dx) + dr.square(y)), dz)
+    td = polar(dx, y, dz)
     pd = dr.atan2(y, dx)
     pd = dr.select(pd < 0, pd + dr.pi, pd)
     return th, td, dr.minimum(pd, dr.pi)
@@ -118,8 +123,7 @@ class Merl(bsdf_base()):
 
     def _angles(self, wi, wo):
         """theta_i, theta_o and |phi_o - phi_i| folded into [0, pi]."""
-        ti = dr.atan2(dr.sqrt(dr.square(wi.x) + dr.square(wi.y)), wi.z)
-        to = dr.atan2(dr.sqrt(dr.square(wo.x) + dr.square(wo.y)), wo.z)
+        ti, to = polar(wi.x, wi.y, wi.z), polar(wo.x, wo.y, wo.z)
         d = dr.abs(dr.atan2(wo.y, wo.x) - dr.atan2(wi.y, wi.x))
         return ti, to, dr.select(d > dr.pi, dr.two_pi - d, d)
 
@@ -144,8 +148,7 @@ class Merl(bsdf_base()):
         return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
 
     def _sample_importance(self, wi, sample1, sample2):
-        ti = dr.atan2(dr.sqrt(dr.square(wi.x) + dr.square(wi.y)), wi.z)
-        pt, _ = self.m_sampler.sample(sample2, [ti])
+        pt, _ = self.m_sampler.sample(sample2, [polar(wi.x, wi.y, wi.z)])
         to, d = pt.y * (dr.pi / 2), pt.x * dr.pi
         phi = dr.atan2(wi.y, wi.x) + dr.select(sample1 < 0.5, d, -d)
         st, ct = dr.sincos(to)

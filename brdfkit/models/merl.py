@@ -12,6 +12,7 @@ import tempfile
 
 import numpy as np
 
+from ..io import atomic_write_bytes
 from .base import Model, Parameter
 
 
@@ -29,9 +30,8 @@ def example(path=None):
         c = (n + 2) * (n + 4) / (8 * np.pi * (n + 2.0 ** (-n / 2)))
         f = 0.2 / np.pi + 0.5 * c * np.cos(th) ** n
         table = np.stack([f * k for k in (1.0, 0.8, 0.6)])
-        tmp = f"{path}.part{os.getpid()}"          # concurrent writers: each its own part,
-        _merl.write(tmp, table)                     # the same bytes replace atomically
-        os.replace(tmp, path)
+        # concurrent writers each write their own temporary file of the same bytes
+        atomic_write_bytes(path, _merl.encode(table))
     return {"type": "merl", "filename": path}
 
 
