@@ -88,6 +88,14 @@ def rotate_z90(w):
     return np.stack([-w[:, 1], w[:, 0], w[:, 2]], -1)
 
 
+def assert_quarter_turn(a, b, seed):
+    """BSDF ``a`` at random (wi, wo) equals BSDF ``b`` at the same pairs with the frame
+    turned 90 degrees about the normal (float32: 1e-4 relative)."""
+    wi, wo = local_pairs(2000, seed=seed)
+    assert np.allclose(plugin_f(a, wi, wo), plugin_f(b, rotate_z90(wi), rotate_z90(wo)),
+                       rtol=1e-4, atol=1e-7)
+
+
 def highlight_axis(image, diffuse):
     """|cos| of the angle between the highlight's long axis (principal axis of the
     second moments of ``image - diffuse``'s luminance) and the radial direction from the

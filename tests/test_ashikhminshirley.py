@@ -9,7 +9,7 @@ import mitsuba as mi
 
 from brdfkit.validate import energy, validate
 
-from ngan_formulas import ashikhmin_shirley, local_pairs, plugin_f, rotate_z90
+from ngan_formulas import ashikhmin_shirley, assert_quarter_turn, local_pairs, plugin_f
 
 
 @pytest.mark.parametrize("nu, nv", [(10, 10), (1000, 10), (100, 3000)])
@@ -60,12 +60,10 @@ def test_with_rd_and_rs_at_most_one_the_albedo_stays_below_one(rs, n):
 
 
 def test_the_exponents_belong_to_the_tangent_axes():
-    wi, wo = local_pairs(2000, seed=6)
     spec = {"type": "ashikhminshirley", "diffuse_reflectance": 0.2}
     uv = mi.load_dict({**spec, "nu": 1000, "nv": 10})
     vu = mi.load_dict({**spec, "nu": 10, "nv": 1000})
-    assert np.allclose(plugin_f(uv, wi, wo), plugin_f(vu, rotate_z90(wi), rotate_z90(wo)),
-                       rtol=1e-4, atol=1e-7)
+    assert_quarter_turn(uv, vu, seed=6)
 
 
 @pytest.mark.slow

@@ -3,7 +3,6 @@ from its specification (not by the project's writer), tabulated analytic models 
 their own eval (the table's interpolation error, measured), albedo and reciprocity
 through the round trip, bad files, and paths relative to the scene."""
 
-import os
 import struct
 
 import numpy as np
@@ -155,16 +154,12 @@ def test_a_missing_file_and_no_filename_are_refused():
         mi.load_dict({"type": "merl"})
 
 
-def test_filename_is_relative_to_the_scenes_folder(tmp_path):
+def test_filename_is_relative_to_the_scenes_folder(tmp_path, monkeypatch):
     write_from_the_spec(tmp_path / "m.binary", np.full((3, 90, 90, 180), 150.0))
     (tmp_path / "m.xml").write_text('<bsdf version="3.0.0" type="merl">'
                                     '<string name="filename" value="m.binary"/></bsdf>')
-    cwd = os.getcwd()
-    os.chdir("/")
-    try:
-        bsdf = mi.load_file(str(tmp_path / "m.xml"))
-    finally:
-        os.chdir(cwd)
+    monkeypatch.chdir("/")
+    bsdf = mi.load_file(str(tmp_path / "m.xml"))
     f = np.array(bsdf.lookup(mi.Vector3f(0, 0, 1), mi.Vector3f(0.6, 0, 0.8))).ravel()
     assert np.allclose(f, [150 * s for s in SCALES], rtol=1e-6)
 
@@ -192,9 +187,11 @@ def test_the_importance_sampler_beats_cosine_sampling_on_a_glossy_table(tabulate
     assert np.all(se["importance"] < se["cosine"] / 2), se
 
 
-MEASURED_SPEC = """
+def small_spec(materials, tail):
+    """A report spec of ``materials`` in the point scene at a few samples, then ``tail``."""
+    return f"""
 name = "measured"
-materials = ["lambert"]
+materials = {materials}
 scenes = ["point"]
 checks = ["finite"]
 studies = []
@@ -202,65 +199,50 @@ studies = []
 spp = 4
 res = 16
 reference_spp = 16
-[pairs]
-models = ["phong"]
-references = [{ name = "measured-bp", bsdf = { type = "merl", filename = "bp.binary" } }]
-"""
+{tail}"""
+
+
+def run_from(spec_path, out):
+    from brdfkit.report import load_spec, run_report
+    return run_report(load_spec(spec_path), out=out, workers=1, progress=False)
 
 
 @pytest.mark.slow
-def test_a_report_fits_models_to_a_measured_reference_and_follows_its_file(tmp_path):
+def test_a_report_fits_models_to_a_measured_reference_and_follows_its_file(tmp_path,
+                                                                          monkeypatch):
     """A spec names a measured file as a pairs reference (relative to the spec): the
     model is fitted to it, rendered beside it; an edited file recomputes exactly the jobs
     that use it (the fit, the reference's render, the pair's render)."""
-    from brdfkit.report import load_spec, run_report
     folder = tmp_path / "spec"
     folder.mkdir()
     write_merl(REFERENCES["blinnphong-30"], folder / "bp.binary")
-    (folder / "measured.toml").write_text(MEASURED_SPEC)
+    (folder / "measured.toml").write_text(small_spec('["lambert"]', """[pairs]
+models = ["phong"]
+references = [{ name = "measured-bp", bsdf = { type = "merl", filename = "bp.binary" } }]
+"""))
     out = str(tmp_path / "out")
-    cwd = os.getcwd()
-    os.chdir(tmp_path)                     # not the spec's folder
-    try:
-        doc = run_report(load_spec("spec/measured.toml"), out=out, workers=1, progress=False)
-        assert not doc["failures"], doc["failures"]
-        (pair,) = doc["pairs"]
-        assert pair["name"] == "phong fitted to measured-bp" and pair["fit"]["converged"]
-        assert pair["renders"]["point"]["status"] == "ok"
-        assert pair["bsdf"]["type"] == "phong"
-        write_merl({"type": "lambert", "reflectance": 0.4}, folder / "bp.binary")
-        again = run_report(load_spec("spec/measured.toml"), out=out, workers=1,
-                           progress=False)
-    finally:
-        os.chdir(cwd)
+    monkeypatch.chdir(tmp_path)            # not the spec's folder
+    doc = run_from("spec/measured.toml", out)
+    assert not doc["failures"], doc["failures"]
+    (pair,) = doc["pairs"]
+    assert pair["name"] == "phong fitted to measured-bp" and pair["fit"]["converged"]
+    assert pair["renders"]["point"]["status"] == "ok"
+    assert pair["bsdf"]["type"] == "phong"
+    write_merl({"type": "lambert", "reflectance": 0.4}, folder / "bp.binary")
+    again = run_from("spec/measured.toml", out)
     assert again["run"]["jobs"]["computed"] == 3, again["run"]["jobs"]
 
 
 @pytest.mark.slow
-def test_a_preset_is_compared_with_a_measured_reference_named_in_references(tmp_path):
+def test_a_preset_is_compared_with_a_measured_reference_named_in_references(tmp_path,
+                                                                           monkeypatch):
     """``[references]`` takes a measured file as inline JSON, relative to the spec."""
-    from brdfkit.report import load_spec, run_report
     write_merl(REFERENCES["ggx-0.3"], tmp_path / "ggx.binary")
-    (tmp_path / "r.toml").write_text("""
-name = "r"
-materials = ["blinnphong-160"]
-scenes = ["point"]
-checks = ["finite"]
-studies = []
-[render]
-spp = 4
-res = 16
-reference_spp = 16
-[references]
+    (tmp_path / "r.toml").write_text(small_spec('["blinnphong-160"]', """[references]
 "blinnphong-160" = '{"type": "merl", "filename": "ggx.binary"}'
-""")
-    cwd = os.getcwd()
-    os.chdir("/")
-    try:
-        doc = run_report(load_spec(str(tmp_path / "r.toml")), out=str(tmp_path / "out"),
-                         workers=1, progress=False)
-    finally:
-        os.chdir(cwd)
+"""))
+    monkeypatch.chdir("/")
+    doc = run_from(str(tmp_path / "r.toml"), str(tmp_path / "out"))
     assert not doc["failures"], doc["failures"]
     (m,) = doc["materials"]
     assert m["reference"] == "merl(filename=ggx.binary)"

@@ -12,7 +12,7 @@ from brdfkit import materials
 from brdfkit.render import render
 from brdfkit.validate import energy, validate
 
-from ngan_formulas import highlight_axis, local_pairs, plugin_f, rotate_z90, ward
+from ngan_formulas import assert_quarter_turn, highlight_axis, local_pairs, plugin_f, ward
 
 
 @pytest.mark.parametrize("form", ["balanced", "ward"])
@@ -55,15 +55,12 @@ def test_a_sharp_lobe_reflects_ks_balanced_and_ks_cos_theta_in_wards_own_form(th
 def test_the_roughnesses_belong_to_the_tangent_axes():
     """(alpha_u, alpha_v) at (wi, wo) is (alpha_v, alpha_u) with the frame turned 90
     degrees about the normal; an isotropic lobe is invariant under the turn."""
-    wi, wo = local_pairs(2000, seed=2)
     spec = {"type": "ward", "diffuse_reflectance": 0.0}
     uv = mi.load_dict({**spec, "alpha_u": 0.05, "alpha_v": 0.3})
     vu = mi.load_dict({**spec, "alpha_u": 0.3, "alpha_v": 0.05})
-    assert np.allclose(plugin_f(uv, wi, wo), plugin_f(vu, rotate_z90(wi), rotate_z90(wo)),
-                       rtol=1e-4, atol=1e-7)
+    assert_quarter_turn(uv, vu, seed=2)
     iso = mi.load_dict({**spec, "alpha": 0.2})
-    assert np.allclose(plugin_f(iso, wi, wo), plugin_f(iso, rotate_z90(wi), rotate_z90(wo)),
-                       rtol=1e-4, atol=1e-7)
+    assert_quarter_turn(iso, iso, seed=2)
     # narrow along x (alpha_u 0.05): moving wo off the mirror direction along x costs
     # more, exp(-(0.05/0.05)^2 + (0.05/0.3)^2) = 0.38 as much as along y
     wi1 = np.array([[0.0, 0.0, 1.0]])
