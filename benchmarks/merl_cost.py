@@ -5,9 +5,18 @@
 variant: a bare vectorised ``eval`` of 2^20 direction pairs (median of ``--repeats``),
 and renders of the same scene alternating A B A B (``--pairs``, median of each; kernel
 compilation excluded, as in ``plugin_overhead.py``), for each merl sampling.  Printed:
-the ratios merl / roughconductor (no target yet: issue 20 asks for the figure).
+the ratios merl / roughconductor (no target yet: issue 20 asks for the figure).  Then
+the same eval in ``llvm_ad_spectral`` (the table's spectra: eight texels upsampled per
+lookup), with the load time (the upsampling of every texel).
+
+Then the measured study's cost per job on that table: each default model's (material,
+model) part (:func:`brdfkit.studies.measured.run_part`) without a scene (the BRDF-space
+fit alone) and with ``--scene`` (res 32, 256 spp: the study's defaults), and the timing
+part of that scene; the parts run one after another in this process (the reference's
+converged render is memoised after the first part, as in a report's worker).
 
 Usage: python benchmarks/merl_cost.py [--pairs N] [--spp N] [--res N] [--scene NAME]
+       [--no-study]
 """
 
 import argparse
@@ -57,6 +66,7 @@ def main(argv=None):
     ap.add_argument("--spp", type=int, default=64)
     ap.add_argument("--res", type=int, default=128)
     ap.add_argument("--scene", default="point")
+    ap.add_argument("--no-study", action="store_true", help="skip the study's cost")
     args = ap.parse_args(argv)
     brdfkit.set_variant("llvm_ad_rgb")
     path = os.path.join(tempfile.mkdtemp(), "ggx-0.2.binary")
@@ -83,6 +93,44 @@ def main(argv=None):
         a, b = statistics.median(times["merl"]), statistics.median(times["ref"])
         print(f"  render {args.scene} {args.res}x{args.res} {args.spp} spp: merl {a:.3f} s, "
               f"roughconductor {b:.3f} s: ratio {a / b:.2f}")
+    spectral(path, args.repeats)
+    if not args.no_study:
+        study_cost(path, args.scene)
+
+
+def spectral(path, repeats):
+    """merl's eval against roughconductor's in llvm_ad_spectral, and its load time."""
+    brdfkit.set_variant("llvm_ad_spectral")
+    t = time.perf_counter()
+    bsdf = resolve({"type": "merl", "filename": path}).load()
+    load = time.perf_counter() - t
+    e, e_ref = eval_seconds(bsdf, repeats), eval_seconds(resolve(GGX).load(), repeats)
+    print(f"llvm_ad_spectral: merl load {load:.2f} s; eval of 2^20 pairs {e * 1e3:.1f} ms "
+          f"against roughconductor's {e_ref * 1e3:.1f} ms: ratio {e / e_ref:.2f}")
+    brdfkit.set_variant("llvm_ad_rgb")
+
+
+def study_cost(path, scene):
+    """Seconds of each (material, model) part of the measured study, without and with a
+    scene, and of the scene's timing part."""
+    from brdfkit.studies import measured
+    refs = measured.measured_materials([path])
+    rows = []
+    for with_scene in (None, (scene,)):
+        config = measured.Config(references=refs, scene=with_scene)
+        secs = {}
+        for part in measured.parts(config):
+            t = time.perf_counter()
+            measured.run_part(config, part)
+            secs[part["label"]] = time.perf_counter() - t
+        fits = {k.split(" / ")[1]: v for k, v in secs.items() if " / " in k}
+        rows.append((with_scene, fits, {k: v for k, v in secs.items() if " / " not in k}))
+    for with_scene, fits, timing in rows:
+        where = f"with scene {scene}" if with_scene else "BRDF space only"
+        print(f"study measured, one (material, model) job, {where}: median "
+              f"{statistics.median(fits.values()):.2f} s, max {max(fits.values()):.2f} s "
+              f"over {len(fits)} models (" + ", ".join(f"{m} {v:.2f}" for m, v in fits.items())
+              + ")" + "".join(f"; {k}: {v:.2f} s" for k, v in timing.items()))
 
 
 if __name__ == "__main__":

@@ -276,10 +276,12 @@ def _study_settings(args):
     if args.study == "measured":
         from .studies.measured import measured_materials
         scene = tuple(args.scene) if args.scene else None
+        given = {"target": args.target, "repeats": args.repeats}   # None: the default
         return {"references": measured_materials(args.references),
                 "models": tuple(args.model or ()), "metric": args.metric,
                 "max_theta": args.max_theta, "scene": scene, "res": args.res,
-                "reference_spp": args.reference_spp, "tolerance": args.tolerance}
+                "reference_spp": args.reference_spp, "tolerance": args.tolerance,
+                **{k: v for k, v in given.items() if v is not None}}
     from .studies.base import check_scene
     for scene in args.scene:            # a bad --scene fails here, before any work
         check_scene(lambda field: "--scene", "scene", scene)
@@ -516,10 +518,14 @@ def build_parser():
     q.add_argument("--scene", action="append", metavar="S",
                    help="a scene for the image errors and the select matrix (repeatable)")
     q.add_argument("--res", type=_positive_int("--res", 4, 4096), default=32)
-    q.add_argument("--reference-spp", type=_positive_int("--reference-spp", 1, 1 << 20),
+    q.add_argument("--reference-spp", type=_positive_int("--reference-spp", 2, 1 << 20),
                    default=256, help="spp of the converged renders (default 256)")
     q.add_argument("--tolerance", type=_nonneg_float("--tolerance"), default=2.0,
                    help="mean ΔE2000 (noise removed) a model may differ by (default 2)")
+    q.add_argument("--target", type=_nonneg_float("--target"),
+                   help="relMSE noise target of the cost (default 1e-3)")
+    q.add_argument("--repeats", type=_positive_int("--repeats", 1),
+                   help="timed renders per code path and scene (default 2)")
     q.add_argument("references", nargs="+", metavar="FOLDER|FILE|MATERIAL")
     for q in (p,):
         q.set_defaults(func=cmd_study)

@@ -24,9 +24,12 @@ sampling : {'cosine', 'uniform', 'importance'}, default 'cosine'
     grid, linear in theta_i).  Its pdf is that of the sampler itself, exactly, so the
     weight f cos / pdf is unbiased whatever the fit of density to lobe.
 
-RGB variants only: the table is RGB, and a spectral variant is refused at load time
-(Mitsuba's upsampling of reflectances expects values in [0, 1], which a BRDF table is
-not).
+Every variant.  In spectral ones each texel's RGB is upsampled at load time
+(:mod:`._srgb`): scale = max(rgb), the Jakob-Hanika coefficients of rgb / scale (so the
+spectrum never exceeds the texel's largest component), and a lookup
+evaluates the eight neighbouring texels' spectra at the path's wavelengths and
+interpolates those, as Mitsuba's ``bitmap`` texture does (the upsampling is not linear:
+interpolating RGB first would be another spectrum).
 
 References: W. Matusik, H. Pfister, M. Brand, L. McMillan, "A data-driven reflectance
 model", SIGGRAPH 2003 (the MERL database and ``BRDFRead.cpp``).
@@ -36,7 +39,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from . import _merl
+from . import _merl, _srgb
 from ._bases import bsdf_base
 from ._common import PluginParameterError, hemisphere_direction, hemisphere_pdf, sample_record
 
@@ -93,9 +96,6 @@ class Merl(bsdf_base()):
     _CHOICES = {"sampling": (SAMPLINGS, "cosine")}
 
     def _load(self, props):
-        if mi.is_spectral:
-            raise PluginParameterError(NAME, "variant", mi.variant(),
-                                       "an RGB variant (the MERL table is RGB)")
         self.m_filename, path = _resolve(props)
         try:
             table = _merl.read(path)
@@ -108,6 +108,10 @@ class Merl(bsdf_base()):
             self.m_sampler = mi.MarginalContinuous2D1(density, [nodes.tolist()],
                                                       normalize=True)
         data = np.nan_to_num(table, nan=0.0).transpose(1, 2, 3, 0)   # (th, td, pd, rgb)
+        if mi.is_spectral:
+            coeff, scale = _srgb.fetch_scaled(
+                data, str(mi.file_resolver().resolve("data/srgb.coeff")))
+            data = np.concatenate([coeff, scale[..., None]], axis=-1)
         self.m_table = mi.Texture3f(mi.TensorXf(np.ascontiguousarray(data, np.float32)),
                                     filter_mode=dr.FilterMode.Linear,
                                     wrap_mode=dr.WrapMode.Mirror)
@@ -115,11 +119,26 @@ class Merl(bsdf_base()):
     def _components(self):
         return [mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide]
 
-    def lookup(self, wi, wo):
-        """f(wi, wo) as a Color3f (no masking)."""
+    def lookup(self, wi, wo, wavelengths=None):
+        """f(wi, wo) (no masking): a Color3f, or in a spectral variant the spectrum at
+        ``wavelengths``."""
         th, td, pd = half_diff(wi, wo)
         pos = mi.Point3f(pd * dr.inv_pi, td * (2 * dr.inv_pi), dr.sqrt(th * (2 * dr.inv_pi)))
-        return mi.Color3f(self.m_table.eval(pos))
+        if not mi.is_spectral:
+            return mi.Color3f(self.m_table.eval(pos))
+        # the 8 texels' spectra, weighted by the trilinear weights (texel k has bit 0 of
+        # k in x, bit 1 in y, bit 2 in z, as eval_fetch orders them)
+        shape = self.m_table.shape
+        frac = [dr.fma(p, n, -0.5) for p, n in zip(pos, (shape[2], shape[1], shape[0]))]
+        frac = [f - dr.floor(f) for f in frac]
+        out = dr.zeros(mi.UnpolarizedSpectrum)
+        for k, texel in enumerate(self.m_table.eval_fetch(pos)):
+            w = 1.0
+            for axis in range(3):
+                w = w * (frac[axis] if (k >> axis) & 1 else 1.0 - frac[axis])
+            coeff = mi.Vector3f(texel[0], texel[1], texel[2])
+            out += (w * texel[3]) * mi.srgb_model_eval(coeff, wavelengths)
+        return out
 
     def _angles(self, wi, wo):
         """theta_i, theta_o and |phi_o - phi_i| folded into [0, pi]."""
@@ -140,7 +159,7 @@ class Merl(bsdf_base()):
         active = active & (cos_i > 0) & (cos_o > 0)
         if not ctx.is_enabled(mi.BSDFFlags.GlossyReflection, 0):
             active = active & False
-        value = mi.Spectrum(self.lookup(si.wi, wo)) * cos_o
+        value = mi.Spectrum(self.lookup(si.wi, wo, si.wavelengths)) * cos_o
         if self.m_sampling == "importance":
             pdf = self._importance_pdf(si.wi, wo)
         else:

@@ -62,6 +62,50 @@ def test_ranks_and_median_ranks_follow_the_errors_and_a_failed_fit_ranks_last():
     assert data["failures"] == ["phong did not converge on b: x"]
 
 
+def test_the_select_matrix_takes_the_fastest_within_tolerance_with_its_speedups():
+    """Known noise constants and timings: time to target = c / target x seconds per spp;
+    the fastest is the least of those within the tolerance, its speed-ups over the
+    simplest and over the table the ratios, their spreads the relative spreads in
+    quadrature."""
+    from brdfkit.materials import Material
+    config = Config(references=(Material("t", {"type": "lambert"}),),
+                    models=("lambert", "phong", "cooktorrance"), scene="point", target=1e-3)
+
+    def fit(j, model, err, c, path):
+        return {"reference": "t", "model": model, "index": j, "converged": True,
+                "error": 0.1, "not_converged_reason": None, "code_path": path,
+                "reference_code_path": "merl",
+                "images": {"point": {"noise_free": err, "noise_constant": c,
+                                     "noise_constant_se": 0.0, "noise_relmse": c / 64,
+                                     "reference_noise_constant": 2.0,
+                                     "reference_noise_constant_se": 0.0,
+                                     "reference_noise_relmse": 2.0 / 64}}}
+    t = lambda sps, spread: {"seconds_per_spp": sps, "spread": spread, "spp": 64}  # noqa
+    results = [fit(0, "lambert", 3.0, 0.5, "lambert"),          # beyond the tolerance
+               fit(1, "phong", 1.5, 1.0, "phong(form=normalized)"),
+               fit(2, "cooktorrance", 0.5, 0.5, "cooktorrance"),
+               {"index": measured.TIMING_INDEX, "timing": "point", "errors": {},
+                "code_paths": {"lambert": t(1e-6, 0), "phong(form=normalized)": t(2e-6, 0),
+                               "cooktorrance": t(2e-6, 2e-7), "merl": t(4e-6, 4e-7)}}]
+    cell = measured.merge(config, results)["select"][0]
+    # phong: 1.0 / 1e-3 x 2e-6 = 2e-3 s; cooktorrance (less simple, closer): 0.5 / 1e-3 x 2e-6 = 1e-3 s (spread 10 %)
+    assert cell["simplest"] == "phong" and cell["closest"] == "cooktorrance"
+    assert cell["simplest_seconds"] == pytest.approx(2e-3)
+    fast = cell["fastest"]
+    assert fast["model"] == "cooktorrance" and fast["seconds"] == pytest.approx(1e-3)
+    assert fast["speedup_over_simplest"] == pytest.approx(2.0)
+    assert fast["speedup_spread"] == pytest.approx(2.0 * 0.1)
+    # the table: 2.0 / 1e-3 x 4e-6 = 8e-3 s, 10 % spread: 8x, spread 8 x sqrt(2) x 10 %
+    assert cell["reference_seconds"] == pytest.approx(8e-3)
+    assert fast["speedup_over_reference"] == pytest.approx(8.0)
+    assert fast["speedup_over_reference_spread"] == pytest.approx(8.0 * 0.1 * 2 ** 0.5)
+    assert "0.0010 ± 0.0001 s" in " ".join(measured.select_lines(cell, 2.0, 1e-3))
+    # no timing for a code path: no cost, so no fastest (the simplest stays)
+    results[-1]["code_paths"] = {}
+    cell = measured.merge(config, results)["select"][0]
+    assert cell["simplest"] == "phong" and cell["fastest"] is None
+
+
 @pytest.mark.slow
 def test_the_command_on_a_folder_writes_json_figures_and_a_select_matrix(tables, tmp_path,
                                                                          capsys):
@@ -78,6 +122,11 @@ def test_the_command_on_a_folder_writes_json_figures_and_a_select_matrix(tables,
     sel = {c["reference"]: c for c in data["select"]}
     assert sel["orennayar-0.2"]["simplest"] == "lambert"
     assert sel["ward-0.2"]["closest"] == "ward"
+    # every fit's code path and the table's were timed (one timing part per scene)
+    assert set(data["timings"]["point"]) == {"lambert", "ward(form=balanced)", "merl"}
+    for c in data["select"]:
+        assert c["fastest"]["seconds"] > 0 and c["reference_seconds"] > 0
+        assert c["fastest"]["speedup_over_reference"] > 0
 
 
 def test_bad_inputs_are_one_line(tmp_path, capsys):
@@ -89,6 +138,9 @@ def test_bad_inputs_are_one_line(tmp_path, capsys):
     assert len(err) == 1 and "an existing folder of MERL .binary files" in err[0]
     assert cli.main(["study", "measured", "lambert", "--model", "nope"]) == 2
     assert "models with a fit description" in capsys.readouterr().err
+    assert cli.main(["study", "measured", "lambert", "--target", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "target" in err[0] and "(0, 1)" in err[0]
 
 
 @pytest.mark.slow

@@ -83,6 +83,10 @@ def tabulated(tmp_path_factory):
         path = folder / f"{name}.binary"
         write_merl(spec, path)
         out[name] = str(path)
+    out["tinted"] = str(folder / "tinted.binary")     # coloured: for the spectral variant
+    write_merl({"type": "blinnphong", "exponent": 30, "specular_reflectance": 0.4,
+                "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.3, 0.1]}},
+               out["tinted"])
     return out
 
 
@@ -164,11 +168,72 @@ def test_filename_is_relative_to_the_scenes_folder(tmp_path, monkeypatch):
     assert np.allclose(f, [150 * s for s in SCALES], rtol=1e-6)
 
 
-def test_spectral_variants_are_refused_naming_the_way_out(tmp_path):
-    write_from_the_spec(tmp_path / "m.binary", np.ones((3, 90, 90, 180)))
+def test_the_vectorised_upsampling_is_mitsubas_own():
+    """mitsuba_plugins._srgb.fetch (numpy) against mi.srgb_model_fetch colour by colour:
+    random colours, greys (the closed form), black, white, dark and saturated ones."""
+    from mitsuba_plugins import _srgb
+    brdfkit.set_variant("scalar_rgb")
+    rng = np.random.default_rng(3)
+    c = rng.random((1500, 3)).astype(np.float32)
+    c[:50] = c[:50, :1]
+    c[50:150] *= (rng.random((100, 1)) ** 4).astype(np.float32)
+    c[150:154] = [[0, 0, 0], [1, 1, 1], [0, 0.5, 0], [1, 1, 0.2]]
+    c[154:254, rng.integers(0, 3, 100)] = 1.0
+    got = _srgb.fetch(c, str(mi.file_resolver().resolve("data/srgb.coeff")))
+    want = np.array([list(mi.srgb_model_fetch(mi.ScalarColor3f(*map(float, x)))) for x in c])
+    assert np.allclose(got, want, rtol=1e-5, atol=1e-6)
+
+
+#: Linear sRGB from CIE XYZ (IEC 61966-2-1, D65 white).
+XYZ_TO_SRGB = np.array([[3.2404542, -1.5371385, -0.4985314],
+                        [-0.9692660, 1.8760108, 0.0415560],
+                        [0.0556434, -0.2040259, 1.0572252]])
+
+
+def spectral_to_srgb(merl, wi, wo, lam):
+    """The linear sRGB of merl's spectra at pairs (wi, wo) under D65: the spectra at the
+    wavelengths ``lam`` (a 1 nm grid), XYZ by the CIE 1931 functions, normalised so that
+    a spectrum of 1 has Y = 1 (a quadrature written here, not Mitsuba's film)."""
+    import drjit as dr
+    n, m = len(wi), len(lam) // 4
+    rep = lambda a: np.repeat(a, m, axis=0).T.astype(np.float32)     # noqa: E731
+    wl = np.tile(lam.reshape(m, 4), (n, 1)).T.astype(np.float32)
+    spec = np.array(merl.lookup(mi.Vector3f(rep(wi)), mi.Vector3f(rep(wo)),
+                                mi.Spectrum(wl))).T.reshape(n, m * 4)
+    si = dr.zeros(mi.SurfaceInteraction3f, m)
+    si.wavelengths = mi.Spectrum(lam.reshape(m, 4).T.astype(np.float32))
+    d65 = np.array(mi.load_dict({"type": "d65"}).eval(si)).T.ravel()
+    xyz = np.array(mi.cie1931_xyz(mi.Float(lam.astype(np.float32))))      # (3, len)
+    XYZ = (spec * d65) @ xyz.T / np.sum(d65 * xyz[1])
+    return XYZ @ XYZ_TO_SRGB.T
+
+
+def test_in_a_spectral_variant_the_table_s_spectra_give_back_its_rgb(tabulated):
+    """Per lookup, the spectral variant's spectrum, projected back to linear sRGB, is the
+    RGB variant's value: at bin centres (each texel's upsampled spectrum) and between
+    them (the eight spectra's weights).  Measured 2026-12-21 on a tinted Blinn-Phong
+    table: 0.12 % at most, relative (the upsampling's own round trip); the bound 1 %."""
+    path = tabulated["tinted"]
+    wi, wo = local_pairs(48, seed=5, max_theta=75)
+    wi_c, wo_c = map(np.array, zip(*(centre_directions(3 + 7 * q, 10 + q, 5 + 11 * q)
+                                     for q in range(12))))
+    wi, wo = np.concatenate([wi, wi_c]), np.concatenate([wo, wo_c])
+    brdfkit.set_variant("llvm_ad_rgb")
+    rgb = np.array(mi.load_dict({"type": "merl", "filename": path}).lookup(
+        mi.Vector3f(wi.T.astype(np.float32)), mi.Vector3f(wo.T.astype(np.float32)))).T
     brdfkit.set_variant("llvm_ad_spectral")
-    with pytest.raises(RuntimeError, match="an RGB variant"):
-        mi.load_dict({"type": "merl", "filename": str(tmp_path / "m.binary")})
+    merl = mi.load_dict({"type": "merl", "filename": path})
+    got = spectral_to_srgb(merl, wi, wo, np.arange(360.0, 832.0, 1.0))
+    assert np.allclose(got, rgb, rtol=1e-2, atol=1e-2 * rgb.max()), np.abs(got / rgb - 1).max()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sampling", ["cosine", "importance"])
+def test_the_validator_passes_the_merl_plugin_in_a_spectral_variant(tabulated, sampling):
+    brdfkit.set_variant("llvm_ad_spectral")
+    b = mi.load_dict({"type": "merl", "filename": tabulated["tinted"], "sampling": sampling})
+    results = validate(b, seed=0, significance=1e-4)
+    assert not {k: r.summary for k, r in results.items() if r.verdict == "fail"}
 
 
 @pytest.mark.slow

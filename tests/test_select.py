@@ -241,11 +241,14 @@ def test_simplest_is_the_lowest_rank_within_tolerance_and_fastest_says_its_speed
             row("beckmann-0.1", 2, 0.2, 0.001, 0.0002), row("ggx-0.3", 2, 3.0, 0.0005)]
     simplest = select._simplest(rows, 2.0)
     assert simplest["model"] == "lambert"                 # slower, but the simplest
-    fastest = select._fastest(rows, 2.0, simplest)
+    fastest = select.fastest_row(rows, 2.0, simplest)
     assert fastest["model"] == "beckmann-0.1"             # ggx-0.3 is beyond tolerance
     assert fastest["speedup_over_simplest"] == pytest.approx(4.0)
     assert fastest["speedup_spread"] == pytest.approx(4.0 * np.hypot(0.25, 0.2))
-    assert select._simplest(rows, 0.1) is None and select._fastest(rows, 0.1, None) is None
+    assert select._simplest(rows, 0.1) is None and select.fastest_row(rows, 0.1, None) is None
+    # the simplest being the fastest: one measurement, a speed-up of exactly 1
+    alone = select.fastest_row(rows[:1], 2.0, rows[0])
+    assert alone["speedup_over_simplest"] == 1.0 and alone["speedup_spread"] == 0.0
     assert [m.complexity for m in map(__import__("brdfkit.models", fromlist=["get"]).get,
                                       ("lambert", "orennayar", "phong", "roughconductor"))] \
         == [0, 1, 1, 2]

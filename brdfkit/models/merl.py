@@ -47,6 +47,5 @@ MODEL = Model(
     strategies={"lobe": {"sampling": "importance"}, "cosine": {"sampling": "cosine"},
                 "uniform": {"sampling": "uniform"}},
     example=example,
-    variants=("scalar_rgb", "llvm_ad_rgb", "cuda_ad_rgb"),      # the table is RGB
     file_extensions=(".binary",),
 )

@@ -8,6 +8,7 @@ page, so no study imports :mod:`brdfkit.report`.
 
 import os
 
+from ..studies.base import pm
 from ..studies.fit import fitted_params, reference_alpha
 from .markup import DE_FMT, esc, figures_html, num
 
@@ -420,13 +421,33 @@ def measured(data, out):
     med = data.get("median_rank") or {}
     ranks = ", ".join(f"{esc(m)} {num(r, 'g')}" for m, r in sorted(med.items(),
                                                                    key=lambda x: x[1]))
+    def fastest(c):
+        f = c.get("fastest") or {}
+        if not f:
+            return "–"
+        ups = [f"{pm(f[k], f.get(e), '×')} {what}" for k, e, what in (
+            ("speedup_over_simplest", "speedup_spread", "the simplest's speed"),
+            ("speedup_over_reference", "speedup_over_reference_spread", "the table's"))
+            if f.get(k) is not None and not (k == "speedup_over_simplest" and
+                                             f["model"] == c.get("simplest"))]
+        ups = "".join(" · " + u for u in ups)
+        return (f"<b>{esc(f['model'])}</b><br><small>"
+                f"{pm(f.get('seconds'), f.get('seconds_spread'))} s{ups}</small>")
+
     sel = "".join(f"<tr><th>{esc(c['reference'])}</th><td>{esc(os.path.basename(c['scene']))}"
-                  f"</td><td>{esc(c.get('simplest') or 'none')}</td><td>"
+                  f"</td><td>{esc(c.get('simplest') or 'none')}<br><small>ΔE "
+                  f"{num(c.get('simplest_error'), DE_FMT)}</small></td><td>{fastest(c)}</td><td>"
                   f"{esc(c.get('closest') or '-')} (ΔE {num(c.get('closest_error'), DE_FMT)})"
-                  f"</td></tr>" for c in data.get("select", []))
-    select_table = (f"<h3>Simplest model within ΔE {num(data.get('tolerance'), 'g')}</h3>"
-                    f"<table><tr><th>material</th><th>scene</th><th>simplest</th>"
-                    f"<th>closest</th></tr>{sel}</table>") if sel else ""
+                  f"</td><td>{pm(c.get('reference_seconds'), c.get('reference_seconds_spread'))}"
+                  f" s</td></tr>" for c in data.get("select", []))
+    target = num(data.get("target"), "g")
+    select_table = (f"<h3>Simplest and fastest model within ΔE {num(data.get('tolerance'), 'g')}"
+                    f"</h3><p class='note'>Fastest: the least time to relMSE {target} (noise "
+                    f"constant × seconds per spp, timed per code path and scene), with its "
+                    f"speed-ups over the simplest and over the measured table; value ± spread."
+                    f"</p><table><tr><th>material</th><th>scene</th><th>simplest</th>"
+                    f"<th>fastest (s to relMSE {target})</th><th>closest</th>"
+                    f"<th>the table itself</th></tr>{sel}</table>") if sel else ""
     return (f"<h2 id='study-measured'>Study: models fitted to measured materials "
             f"({esc(data.get('metric'))} error)</h2>"
             f"<p class='note'>Every model fitted in BRDF space to each material (its whole "

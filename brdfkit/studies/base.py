@@ -192,6 +192,13 @@ def check_int(p, field, value, lo, hi=None):
                              else f"an integer in [{lo}, {hi}]")
 
 
+def check_number(p, field, value, lo=0.0, hi=float("inf"), allowed=None):
+    """ParameterError unless ``value`` is a real number in the open interval (lo, hi)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not lo < value < hi:
+        raise ParameterError(p(field), value, allowed or f"a number in ({lo:g}, {hi:g})")
+
+
 def require_lobe(field, material):
     """ParameterError naming ``field`` when ``material`` (loaded now) has only delta
     components: a mirror or a smooth dielectric has no lobe to fit or tabulate."""
@@ -212,3 +219,21 @@ def check_scene(p, field, scene):
         path_of(scene)
     except ParameterError as exc:
         raise ParameterError(p(field), scene, exc.allowed) from None
+
+
+def pm(value, spread, unit=""):
+    """``value ± spread`` with the spread to one significant digit and the value to the
+    same decimal place (no more digits than the spread supports); the value to two
+    significant digits without a spread; "-" for no value.
+
+    >>> pm(0.012345, 0.0021, " s"), pm(3.14159, None), pm(None, 1)
+    ('0.012 ± 0.002 s', '3.1', '-')
+    """
+    import math
+    if value is None or not math.isfinite(value):
+        return "-"
+    if spread is None or not math.isfinite(spread) or spread <= 0:
+        return f"{value:.2g}{unit}"
+    place = -int(math.floor(math.log10(spread)))
+    return f"{value:.{max(place, 0)}f} ± {spread:.{max(place, 0)}f}{unit}" if place > 0 else \
+        f"{round(value, place):g} ± {round(spread, place):g}{unit}"

@@ -15,31 +15,47 @@ parallel report jobs, cached and resumable.
 model, the median of its ranks over the materials (Ngan et al.'s summary figure), and a
 model that did not converge on a material ranks last there.
 
-**Images** (``scene`` given).  Per fit and scene, the mean ΔE2000 of its converged
-render against the reference's over the pixels where the material is seen, with the
-noise of both removed (:func:`brdfkit.studies.fit.image_error`, its floor and
-:func:`brdfkit.metrics.delta_e_without_noise`).  The select matrix per material and
-scene: the simplest model (registry complexity, then error) within ``tolerance``, and
-the closest.  Speed is not measured here (``brdfkit study select`` times code paths).
+**Images** (``scene`` given), measured as ``brdfkit study select`` measures them
+(:func:`brdfkit.studies.select.converged`, :func:`brdfkit.metrics.denoised`): per fit
+and scene, the mean ΔE2000 of its converged render (two independent halves) against the
+reference's over the pixels where the material is seen, with the noise of both removed,
+and each render's noise constant c (relMSE = c / spp, from its halves).
+
+**Cost** (``scene`` given): time to the relMSE ``target`` = c / target x seconds per
+spp, the seconds per spp timed once per code path and scene (the plugin and its
+switches: fitted numbers and a table's content are data to the same kernels) by one
+timing part per scene that renders every model's code path and the references' own,
+interleaved (:func:`brdfkit.studies.select.time_code_paths`, ``repeats`` renders of at
+least ``min_seconds``), while the other parts may be running beside it: the spread says
+how much the machine's load moved.
+
+**Select matrix** per material and scene: ``simplest``, the model of least registry
+complexity within ``tolerance`` (ties to the closer); ``fastest``, the one within it of
+least time to the target, with its speed-up over the simplest and over the measured
+table itself (``reference_seconds``), each with the error bar of the ratio
+(:func:`brdfkit.studies.select.fastest_row`); and ``closest``.
 
 References: A. Ngan, F. Durand, W. Matusik, "Experimental analysis of BRDF models",
 EGSR 2005.  W. Matusik et al., "A data-driven reflectance model", SIGGRAPH 2003.
 """
 
 import dataclasses
+import math
 import os
 from typing import Optional, Tuple, Union
 
 import numpy as np
 
-from .. import models
+from .. import metrics, models
 from ..errors import ParameterError
 from ..materials import Material, resolve
-from ..metrics import delta_e_without_noise
 from ..render import MAX_SPP, RES_RANGE
-from .base import StudyConfig, check_int, check_scene, material_table
-from .fit import image_error, image_error_floor, scene_list
-from .fit_brdf import METRICS, fit_one
+from . import cost
+from .base import StudyConfig, check_int, check_number, check_scene, material_table, pm
+from .fit import scene_list
+from .fit_brdf import METRICS, fit_model, fit_one
+from .select import check_cost_settings, code_path, converged, fastest_row, fill_cost, \
+    time_code_paths
 
 #: The study queries BSDFs in Dr.Jit arrays.
 JIT_ONLY = True
@@ -87,7 +103,8 @@ class Config(StudyConfig):
     """The study's settings: ``references`` (materials: measured ones, or any BSDF),
     ``models`` (empty: :func:`default_models`), ``metric`` (:data:`METRICS`),
     ``max_theta``, and for the images ``scene`` (none: BRDF space only), ``res``,
-    ``reference_spp`` and ``tolerance`` (mean ΔE2000, noise removed)."""
+    ``reference_spp``, ``tolerance`` (mean ΔE2000, noise removed) and the cost's
+    ``target`` (relMSE), ``repeats`` and ``min_seconds``."""
     NAME = "measured"
     references: Tuple[Material, ...] = ()
     models: Tuple[str, ...] = ()
@@ -97,6 +114,9 @@ class Config(StudyConfig):
     res: int = 32
     reference_spp: int = 256
     tolerance: float = 2.0
+    target: float = cost.DEFAULT_TARGET
+    repeats: int = 2
+    min_seconds: float = cost.MIN_SECONDS
     seed: int = 0
 
     def _check(self, p):
@@ -113,16 +133,13 @@ class Config(StudyConfig):
                                      ", ".join(known))
         if self.metric not in METRICS:
             raise ParameterError(p("metric"), self.metric, "one of " + ", ".join(METRICS))
-        if isinstance(self.max_theta, bool) or not isinstance(self.max_theta, (int, float)) \
-                or not 0 < self.max_theta < 90:
-            raise ParameterError(p("max_theta"), self.max_theta, "in (0, 90) degrees")
+        check_number(p, "max_theta", self.max_theta, 0, 90, "in (0, 90) degrees")
         for s in scene_list(self.scene):
             check_scene(p, "scene", s)
         check_int(p, "res", self.res, *RES_RANGE)
-        check_int(p, "reference_spp", self.reference_spp, 1, MAX_SPP)
-        if isinstance(self.tolerance, bool) or not isinstance(self.tolerance, (int, float)) \
-                or not 0 < self.tolerance < float("inf"):
-            raise ParameterError(p("tolerance"), self.tolerance, "a ΔE2000 > 0")
+        check_int(p, "reference_spp", self.reference_spp, 2, MAX_SPP)
+        check_number(p, "tolerance", self.tolerance, allowed="a ΔE2000 > 0")
+        check_cost_settings(p, self)
         check_int(p, "seed", self.seed, 0)
 
     def model_names(self):
@@ -157,17 +174,27 @@ class Config(StudyConfig):
         return super().from_settings(settings, materials, seed, prefix, base_dir)
 
 
+#: Part indices from here on are the timing parts (one per scene).
+TIMING_INDEX = 10 ** 9
+
+
 def parts(config):
-    """One part per (reference, model), each a JSON-able dict."""
+    """One part per (reference, model), then one timing part per scene; JSON-able dicts."""
     config.check()
-    return [{"index": i * 1000 + j, "label": f"{r.name} / {m}", "reference": material_table(r),
+    fits = [{"index": i * 1000 + j, "label": f"{r.name} / {m}", "reference": material_table(r),
              "model": m}
             for i, r in enumerate(config.references)
             for j, m in enumerate(config.model_names())]
+    timing = [{"index": TIMING_INDEX + k, "label": f"timing in {os.path.basename(str(s))}",
+               "timing": str(s)} for k, s in enumerate(scene_list(config.scene))]
+    return fits + timing
 
 
 def run_part(config, part):
-    """One (reference, model): the fit record and, per scene, its image error."""
+    """One (reference, model): the fit record and, per scene, its image error and noise
+    constant (and the reference's); or a timing part (:func:`time_scene`)."""
+    if "timing" in part:
+        return time_scene(config, part)
     ref = Material(part["reference"]["name"], part["reference"]["bsdf"])
     rec = {"reference": ref.name, "model": part["model"], "index": part["index"]}
     try:
@@ -182,19 +209,108 @@ def run_part(config, part):
                images={})
     if f["converged"]:
         fitted = Material(f"{part['model']} fitted to {ref.name}", f["fitted_bsdf"])
+        rec["code_path"], rec["reference_code_path"] = code_path(fitted), code_path(ref)
+        spp, res, seed = config.reference_spp, config.res, config.seed
         for s in scene_list(config.scene):
-            raw = image_error(s, ref, fitted, config.reference_spp, config.res, config.seed)
-            floor = image_error_floor(s, ref, config.reference_spp, config.res, config.seed)
-            rec["images"][str(s)] = {"raw": raw, "floor": floor,
-                                     "noise_free": delta_e_without_noise(raw, floor)}
+            ref_shot = converged(s, ref, spp, res, (seed + 7, seed + 8))
+            shot = converged(s, fitted, spp, res, (seed + 11, seed + 12))
+            err = metrics.denoised(shot["image"], ref_shot["image"], shot["var"],
+                                   ref_shot["var"], shot["noise"], ref_shot["noise"],
+                                   mask=ref_shot["mask"])
+            rec["images"][str(s)] = {
+                "noise_free": err["delta_e2000_mean"], "raw": err["delta_e2000_mean_raw"],
+                "noise": err["delta_e2000_noise"],
+                "noise_floor": ref_shot["halves_error"] / math.sqrt(2),
+                "noise_constant": shot["c"], "noise_constant_se": shot["c_se"],
+                "noise_relmse": shot["relmse"],
+                "reference_noise_constant": ref_shot["c"],
+                "reference_noise_constant_se": ref_shot["c_se"],
+                "reference_noise_relmse": ref_shot["relmse"]}
     return rec
+
+
+def timing_materials(config):
+    """``{code path: material}``: each model's (its fit's fixed switches, default
+    numbers: the code path of any fit of it) and each reference's."""
+    out = {}
+    for m in config.model_names():
+        material = Material(f"{m} (timing)", models.get(m).spec(**fit_model(m).fit.fixed))
+        out.setdefault(code_path(material), material)
+    for r in config.references:
+        out.setdefault(code_path(r), r)
+    return out
+
+
+def time_scene(config, part):
+    """A timing part: seconds per spp of every code path of :func:`timing_materials` in
+    the part's scene, interleaved; ``{"index", "timing", "code_paths": {path: timing},
+    "errors": {path: message}}``."""
+    chosen = {path: (m, None) for path, m in timing_materials(config).items()}
+    timed = time_code_paths(part["timing"], chosen, config.res, config.repeats,
+                            config.min_seconds, config.seed)
+    ok = {p: {**t, "timed_with": chosen[p][0].name} for p, t in timed.items()
+          if not isinstance(t, BaseException)}
+    return {"index": part["index"], "timing": part["timing"], "code_paths": ok,
+            "errors": {p: f"{type(t).__name__}: {t}" for p, t in timed.items()
+                       if isinstance(t, BaseException)}}
+
+
+def _cost_row(model, complexity, c, c_se, relmse, timing, target, error=None):
+    """A row as :func:`brdfkit.studies.select.fill_cost` and ``fastest_row`` take it."""
+    row = {"model": model, "complexity": complexity, "error": error, "fit": None,
+           "noise_constant": c, "noise_constant_se": c_se, "noise_relmse": relmse,
+           "seconds": None, "seconds_spread": None}
+    if timing:
+        fill_cost(row, timing, target)
+    return row
+
+
+def select_cell(config, fits, timings, reference, scene):
+    """The select matrix's cell of ``reference`` in ``scene``: simplest, fastest (with its
+    speed-ups over the simplest and over the table) and closest."""
+    times = (timings.get(scene) or {}).get("code_paths", {})
+    cands = [f for f in fits if f["reference"] == reference and f["converged"] and
+             scene in f["images"]]
+    rows = [_cost_row(f["model"], models.get(f["model"]).complexity,
+                      f["images"][scene]["noise_constant"],
+                      f["images"][scene]["noise_constant_se"],
+                      f["images"][scene]["noise_relmse"], times.get(f.get("code_path")),
+                      config.target, f["images"][scene]["noise_free"]) for f in cands]
+    within = [r for r in rows if r["error"] <= config.tolerance]
+    simplest = min(within, key=lambda r: (r["complexity"], r["error"]), default=None)
+    closest = min(rows, key=lambda r: r["error"], default=None)
+    timed_simplest = simplest if simplest and cost.finite_number(simplest["seconds"]) else None
+    fast = fastest_row(rows, config.tolerance, timed_simplest)
+    cell = {"reference": reference, "scene": scene,
+            "simplest": simplest and simplest["model"],
+            "simplest_error": simplest and simplest["error"],
+            "simplest_seconds": simplest and simplest["seconds"],
+            "simplest_seconds_spread": simplest and simplest["seconds_spread"],
+            "closest": closest and closest["model"],
+            "closest_error": closest and closest["error"], "fastest": fast,
+            "reference_seconds": None, "reference_seconds_spread": None}
+    if cands:
+        im = cands[0]["images"][scene]
+        ref = _cost_row(reference, None, im["reference_noise_constant"],
+                        im["reference_noise_constant_se"], im["reference_noise_relmse"],
+                        times.get(cands[0].get("reference_code_path")), config.target)
+        cell.update(reference_seconds=ref["seconds"],
+                    reference_seconds_spread=ref["seconds_spread"])
+        if fast and cost.finite_number(ref["seconds"]) and fast["seconds"] > 0:
+            ratio = ref["seconds"] / fast["seconds"]
+            rel = math.hypot((ref["seconds_spread"] or 0) / ref["seconds"] if ref["seconds"]
+                             else 0, (fast["seconds_spread"] or 0) / fast["seconds"])
+            fast.update(speedup_over_reference=ratio, speedup_over_reference_spread=ratio * rel)
+    return cell
 
 
 def merge(config, results):
     """The study's data from every part's result: ``fits`` (one per reference and model),
     ``ranks`` ({reference: [models, closest first]}), ``median_rank`` ({model: median}),
-    ``select`` ([{reference, scene, simplest, closest}]) and the settings."""
-    fits = sorted(results, key=lambda r: r["index"])
+    ``select`` (:func:`select_cell` per reference and scene), ``timings`` (per scene) and
+    the settings."""
+    timings = {r["timing"]: r for r in results if "timing" in r}
+    fits = sorted((r for r in results if "timing" not in r), key=lambda r: r["index"])
     names = config.model_names()
     ranks, per_model = {}, {m: [] for m in names}
     for r in config.references:
@@ -205,26 +321,20 @@ def merge(config, results):
         for k, m in enumerate(order):
             per_model[m].append(k + 1)
     median = {m: float(np.median(v)) for m, v in per_model.items() if v}
-    select = []
-    for r in config.references:
-        for s in scene_list(config.scene):
-            cands = [f for f in fits if f["reference"] == r.name and f["converged"] and
-                     str(s) in f["images"]]
-            within = [f for f in cands if f["images"][str(s)]["noise_free"] <= config.tolerance]
-            simplest = min(within, key=lambda f: (models.get(f["model"]).complexity,
-                                                  f["images"][str(s)]["noise_free"]),
-                           default=None)
-            closest = min(cands, key=lambda f: f["images"][str(s)]["noise_free"], default=None)
-            select.append({"reference": r.name, "scene": str(s),
-                           "simplest": simplest and simplest["model"],
-                           "closest": closest and closest["model"],
-                           "closest_error": closest and closest["images"][str(s)]["noise_free"]})
+    select = [select_cell(config, fits, timings, r.name, str(s))
+              for r in config.references for s in scene_list(config.scene)]
+    timing_errors = [f"timing {path} in {os.path.basename(scene)}: {msg}"
+                     for scene, t in timings.items() for path, msg in t["errors"].items()]
     return {"references": [material_table(r) for r in config.references], "models": list(names),
             "metric": config.metric, "max_theta": config.max_theta,
             "scenes": [str(s) for s in scene_list(config.scene)], "tolerance": config.tolerance,
-            "fits": fits, "ranks": ranks, "median_rank": median, "select": select,
+            "target": config.target, "repeats": config.repeats,
+            "min_seconds": config.min_seconds, "reference_spp": config.reference_spp,
+            "res": config.res, "fits": fits, "ranks": ranks, "median_rank": median,
+            "select": select, "timings": {s: t["code_paths"] for s, t in timings.items()},
             "failures": [f"{f['model']} did not converge on {f['reference']}: "
-                         f"{f['not_converged_reason']}" for f in fits if not f["converged"]]}
+                         f"{f['not_converged_reason']}" for f in fits if not f["converged"]]
+            + timing_errors}
 
 
 def run(config):
@@ -288,9 +398,32 @@ def summary(data):
         lines.append(f"  {ref}: {shown}")
     lines.append("median rank: " + ", ".join(
         f"{m} {r:g}" for m, r in sorted(data["median_rank"].items(), key=lambda x: x[1])))
+    target = data.get("target", cost.DEFAULT_TARGET)
     for c in data["select"]:
-        lines.append(f"{c['reference']} in {os.path.basename(c['scene'])}: simplest within "
-                     f"ΔE {data['tolerance']:g}: {c['simplest'] or 'none'}; closest "
-                     f"{c['closest']} (ΔE {c['closest_error']:.1f})" if c["closest"] else
-                     f"{c['reference']} in {c['scene']}: no converged fit")
+        lines.append(" ".join(select_lines(c, data["tolerance"], target)))
     return lines
+
+
+def select_lines(cell, tolerance, target):
+    """A select cell in words: simplest, fastest with its speed-ups (value ± spread to the
+    spread's digit), closest, the table's own time."""
+    where = f"{cell['reference']} in {os.path.basename(cell['scene'])}:"
+    if not cell.get("closest"):
+        return [where, "no converged fit"]
+    out = [where, f"simplest within ΔE {tolerance:g}: {cell['simplest'] or 'none'};"]
+    fast = cell.get("fastest")
+    if fast:
+        ups = []
+        if fast.get("speedup_over_simplest") is not None and fast["model"] != cell["simplest"]:
+            ups.append(pm(fast["speedup_over_simplest"], fast.get("speedup_spread"), "x") +
+                       " the simplest's speed")
+        if fast.get("speedup_over_reference") is not None:
+            ups.append(pm(fast["speedup_over_reference"],
+                          fast.get("speedup_over_reference_spread"), "x") + " the table's")
+        out.append(f"fastest {fast['model']} ({pm(fast['seconds'], fast['seconds_spread'])} s "
+                   f"to relMSE {target:g}" + (", " + ", ".join(ups) if ups else "") + ");")
+    closest = f"closest {cell['closest']} (ΔE {cell['closest_error']:.1f})"
+    if cell.get("reference_seconds") is not None:
+        own = pm(cell["reference_seconds"], cell["reference_seconds_spread"])
+        closest += f"; the table itself {own} s"
+    return out + [closest]

@@ -104,7 +104,7 @@ from ..render import MAX_SPP, RES_RANGE, render
 from ..validate import energy, query
 from . import cost
 from . import fit as _fit
-from .base import StudyConfig, check_int, check_scene, require_lobe
+from .base import StudyConfig, check_int, check_number, check_scene, require_lobe
 
 #: The study needs a vectorised (JIT) variant: it queries the BSDFs in Dr.Jit
 #: arrays to merge equal candidates and fit them.
@@ -288,18 +288,37 @@ def plugin_of(material):
 
 def code_path(material):
     """What selects a material's compiled code: its plugin and its string and boolean
-    parameters (numbers and colours are data to the same kernels)."""
+    parameters (numbers, colours and the content of files, e.g. a measured table, are
+    data to the same kernels)."""
     plugin = plugin_of(material)
+    model = models.model_of(material)
+    files = {q.name for q in model.parameters if q.kind == "file"} if model else set()
     switches = sorted((k, v) for k, v in models.params_of(material).items()
-                      if isinstance(v, (str, bool)))
+                      if isinstance(v, (str, bool)) and k not in files)
     return plugin + ("(" + ", ".join(f"{k}={v}" for k, v in switches) + ")" if switches else "")
+
+
+#: In-process memo of :func:`converged` records (a study's parts in one worker share a
+#: reference's renders), at most ``_SHOTS_MAX``.
+_SHOTS, _SHOTS_MAX = {}, 32
 
 
 def converged(scene, material, spp, res, seeds):
     """The converged render of ``material`` in two independent halves: ``{"image"}``
     (their mean), the noise constant ``c`` and its standard error ``c_se``, the
     ``half_spp`` and the halves' mean render ``seconds``, and ``halves_error`` (mean
-    ΔE2000 of one half against the other)."""
+    ΔE2000 of one half against the other).  Memoised in this process by the scene XML
+    with the material and the settings (:func:`brdfkit.render.reference_key`)."""
+    from ..render import reference_key
+    key = (reference_key(scene, material, res, spp, seeds[0]), seeds[1])
+    if key not in _SHOTS:
+        if len(_SHOTS) >= _SHOTS_MAX:
+            _SHOTS.clear()
+        _SHOTS[key] = _converged_halves(scene, material, spp, res, seeds)
+    return _SHOTS[key]
+
+
+def _converged_halves(scene, material, spp, res, seeds):
     half = max(1, spp // 2)
     a, b = (render(scene, material, spp=half, res=res, seed=s, progress=False)
             for s in seeds)
@@ -372,23 +391,20 @@ class Config(StudyConfig):
                                  "(brdfkit scenes) or XML files")
         for s in self.scenes:
             check_scene(p, "scenes", s)
-        if isinstance(self.tolerance, bool) or not isinstance(self.tolerance, (int, float)) \
-                or not 0 < self.tolerance < float("inf"):
-            raise ParameterError(p("tolerance"), self.tolerance, "a finite mean ΔE2000 > 0")
-        if isinstance(self.target, bool) or not isinstance(self.target, (int, float)) \
-                or not 0 < self.target < 1:
-            raise ParameterError(p("target"), self.target, "a relMSE in (0, 1)")
+        check_number(p, "tolerance", self.tolerance, allowed="a finite mean ΔE2000 > 0")
+        check_cost_settings(p, self)
         check_int(p, "reference_spp", self.reference_spp, 2, MAX_SPP)
         check_int(p, "res", self.res, *RES_RANGE)
-        check_int(p, "repeats", self.repeats, 1)
-        if isinstance(self.min_seconds, bool) or \
-                not isinstance(self.min_seconds, (int, float)) or \
-                not 0 < self.min_seconds < float("inf"):
-            raise ParameterError(p("min_seconds"), self.min_seconds, "a finite number of "
-                                 "seconds > 0")
         if not isinstance(self.presets, bool):
             raise ParameterError(p("presets"), self.presets, "true or false")
         check_int(p, "seed", self.seed, 0)
+
+
+def check_cost_settings(p, config):
+    """The cost's settings of a study config: ``target``, ``repeats``, ``min_seconds``."""
+    check_number(p, "target", config.target, 0, 1, "a relMSE in (0, 1)")
+    check_int(p, "repeats", config.repeats, 1)
+    check_number(p, "min_seconds", config.min_seconds, allowed="a finite number of seconds > 0")
 
 
 def _error_record(material, scene, exc):
@@ -431,17 +447,19 @@ def _simplest(rows, tolerance):
     return tied[0]
 
 
-def _fastest(rows, tolerance, simplest):
+def fastest_row(rows, tolerance, simplest):
     """The row within ``tolerance`` with the least time to the noise target, and its
     speed-up over ``simplest`` with the error bar of that ratio (the two cost spreads
-    in quadrature); None if none qualifies."""
+    in quadrature; exactly 1 when the fastest is the simplest); None if none qualifies."""
     ok = _usable(rows, tolerance)
     if not ok:
         return None
     best = min(ok, key=lambda r: r["seconds"])
     out = {"model": best["model"], "error": best["error"], "seconds": best["seconds"],
            "seconds_spread": best["seconds_spread"], "complexity": best["complexity"]}
-    if simplest is not None and best["seconds"] > 0:
+    if simplest is not None and simplest.get("model") == best["model"]:
+        out.update(speedup_over_simplest=1.0, speedup_spread=0.0)   # one measurement
+    elif simplest is not None and best["seconds"] > 0:
         ratio = simplest["seconds"] / best["seconds"]
         rel = math.hypot(_spread(simplest) / simplest["seconds"] if simplest["seconds"] else 0,
                          _spread(best) / best["seconds"])
@@ -462,7 +480,7 @@ def albedo_only(scene):
                                   for e in emitters)
 
 
-def _cost(row, timing, target):
+def fill_cost(row, timing, target):
     """Fill ``row``'s cost from its noise constant and its code path's ``timing``: the
     time to error at ``target`` (at least one spp: a noiseless image, c = 0, needs one)
     and its spread."""
@@ -551,10 +569,10 @@ def run(config):
         for cell in cells:
             for row in cell["candidates"]:
                 if timed.get(row["code_path"]):
-                    _cost(row, timed[row["code_path"]], config.target)
+                    fill_cost(row, timed[row["code_path"]], config.target)
                 del row["_material"], row["_per"]
             cell["simplest"] = _simplest(cell["candidates"], config.tolerance)
-            cell["fastest"] = _fastest(cell["candidates"], config.tolerance,
+            cell["fastest"] = fastest_row(cell["candidates"], config.tolerance,
                                        cell["simplest"])
             cell["recommended"] = cell["simplest"]
             cell["albedo_only"] = flat
