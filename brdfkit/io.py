@@ -176,6 +176,34 @@ def sha256_file(path, chunk=1 << 20):
     return h.hexdigest()
 
 
+#: The file kinds whose content makes brdfkit's results: its code, scenes, templates.
+CODE_SUFFIXES = (".py", ".xml", ".toml", ".html")
+_CODE_DIGEST = []
+
+
+def code_digest():
+    """SHA-256 (16 hex digits) of the installed brdfkit and mitsuba_plugins packages'
+    code and data (:data:`CODE_SUFFIXES`, by relative path): part of every cache key, so
+    that a result computed by other code (an upgrade, an edit) is never reused (the
+    version number alone does not change with every edit).  Computed once per process."""
+    if not _CODE_DIGEST:
+        import brdfkit
+        import mitsuba_plugins
+        h = hashlib.sha256()
+        for pkg in (brdfkit, mitsuba_plugins):
+            root = os.path.dirname(os.path.abspath(pkg.__file__))
+            for d, dirs, files in sorted(os.walk(root)):
+                dirs[:] = sorted(x for x in dirs if x != "__pycache__")
+                for f in sorted(files):
+                    if f.endswith(CODE_SUFFIXES):
+                        path = os.path.join(d, f)
+                        h.update(os.path.relpath(path, os.path.dirname(root)).encode())
+                        with open(path, "rb") as fh:
+                            h.update(hashlib.sha256(fh.read()).digest())
+        _CODE_DIGEST.append(h.hexdigest()[:16])
+    return _CODE_DIGEST[0]
+
+
 def file_record(path):
     """``{"size", "sha256"}`` of a file."""
     return {"size": os.path.getsize(path), "sha256": sha256_file(path)}

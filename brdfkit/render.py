@@ -21,7 +21,7 @@ import numpy as np
 
 from . import inputs, scenes
 from .errors import ParameterError
-from .io import atomic_path, atomic_write_json
+from .io import atomic_path, atomic_write_json, code_digest
 
 #: Samples (pixels x spp) per pass; a pass of this size takes about 0.1-1 s on 2 cores.
 PASS_SAMPLES = 1 << 21
@@ -274,11 +274,12 @@ def read_exr(path):
 
 def reference_key(scene, material, res, spp, seed=0, scene_params=None):
     """Cache key of a reference render: the scene XML with the material, the content of
-    every file they name (:mod:`brdfkit.inputs`), and settings."""
+    every file they name (:mod:`brdfkit.inputs`), settings, and brdfkit's code
+    (:func:`brdfkit.io.code_digest`: its plugins render the material)."""
     import mitsuba as mi
     text = scenes.scene_xml(scene, material)
     key = {"xml": text, "res": res, "spp": spp, "seed": seed,
-           "params": scene_params or {}, "variant": mi.variant()}
+           "params": scene_params or {}, "variant": mi.variant(), "code": code_digest()}
     files = inputs.digest(text, inputs.search_dirs(scenes.path_of(scene)))
     if files:           # every file the scene and material read (textures, meshes)
         key["files"] = files

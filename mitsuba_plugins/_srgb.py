@@ -58,6 +58,7 @@ def fetch(rgb, path):
                  np.where(flat[:, 1] >= flat[:, 0], 1, 0))
     rows = np.arange(len(flat))
     z = flat[rows, i]
+    z = np.where(z < 1e-30, np.float32(0), z)   # (res - 1) / z would overflow: as black
     safe = np.where(z > 0, z, np.float32(1))
     s = np.float32(res - 1) / safe
     x = flat[rows, (i + 1) % 3] * s

@@ -126,6 +126,8 @@ class Merl(bsdf_base()):
         pos = mi.Point3f(pd * dr.inv_pi, td * (2 * dr.inv_pi), dr.sqrt(th * (2 * dr.inv_pi)))
         if not mi.is_spectral:
             return mi.Color3f(self.m_table.eval(pos))
+        if wavelengths is None:
+            raise ValueError("merl.lookup: a spectral variant needs the wavelengths")
         # the 8 texels' spectra, weighted by the trilinear weights (texel k has bit 0 of
         # k in x, bit 1 in y, bit 2 in z, as eval_fetch orders them)
         shape = self.m_table.shape

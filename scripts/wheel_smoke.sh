@@ -125,7 +125,19 @@ step "brdfkit study select"
     ggx-0.1
 step "brdfkit study stability (llvm_ad_rgb only)"
 "$bk" study stability --variants llvm_ad_rgb --out study-stability --json study-stability.json
-for s in fit convergence select stability; do
+step "measured BRDFs: a MERL table written, checked in llvm_ad_spectral, brdfkit study measured"
+mkdir -p merl
+"$work/venv/bin/python" -c "import brdfkit; brdfkit.set_variant('llvm_ad_rgb')
+from brdfkit.measured import write_merl
+write_merl({'type': 'ward', 'alpha': 0.2, 'diffuse_reflectance': 0.3,
+            'specular_reflectance': 0.5}, 'merl/ward-0.2.binary')" || fail "write_merl"
+"$bk" check --variant llvm_ad_spectral \
+    '{"type": "merl", "filename": "merl/ward-0.2.binary", "sampling": "importance"}' \
+    >merl-check.txt || { cat merl-check.txt; fail "check of merl in llvm_ad_spectral"; }
+"$bk" study measured merl --model lambert --model ward --scene point --res 16 \
+    --reference-spp 32 --out study-measured --json study-measured.json
+grep -q '"fastest"' study-measured.json || fail "study measured: no fastest in the select matrix"
+for s in fit convergence select stability measured; do
     need "study-$s.json"
     ls "study-$s"/*.png >/dev/null 2>&1 || fail "no figure in study-$s/"
 done

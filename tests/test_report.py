@@ -260,3 +260,20 @@ def test_every_material_a_spec_names_is_loaded_when_the_spec_is_read(tmp_path, t
     path.write_text(text)
     with pytest.raises(ParameterError, match=key):
         load_spec(str(path))
+
+
+def test_a_cached_result_of_other_code_is_not_reused(monkeypatch):
+    """Job hashes and reference-render keys carry brdfkit's code digest (its sources and
+    data, not only the version number): results of edited or upgraded code are recomputed."""
+    import brdfkit
+    from brdfkit import io
+    from brdfkit.materials import resolve
+    from brdfkit.render import reference_key
+    from brdfkit.report.jobs import job_hash
+    brdfkit.set_variant("llvm_ad_rgb")
+    digest = io.code_digest()
+    assert len(digest) == 16 and io.code_digest() == digest
+    before = job_hash("check", {"material": "lambert"}), reference_key("point", resolve("lambert"), 8, 4)
+    monkeypatch.setattr(io, "_CODE_DIGEST", ["0" * 16])
+    after = job_hash("check", {"material": "lambert"}), reference_key("point", resolve("lambert"), 8, 4)
+    assert before[0] != after[0] and before[1] != after[1]

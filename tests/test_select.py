@@ -246,6 +246,11 @@ def test_simplest_is_the_lowest_rank_within_tolerance_and_fastest_says_its_speed
     assert fastest["speedup_over_simplest"] == pytest.approx(4.0)
     assert fastest["speedup_spread"] == pytest.approx(4.0 * np.hypot(0.25, 0.2))
     assert select._simplest(rows, 0.1) is None and select.fastest_row(rows, 0.1, None) is None
+    # below the noise target one spp is enough: the cost's spread is the timing's alone
+    cheap = {"noise_constant": 1e-5, "noise_constant_se": 1e-5, "noise_relmse": 1e-7}
+    select.fill_cost(cheap, {"seconds_per_spp": 2e-6, "spread": 2e-7, "spp": 64}, 1e-3)
+    assert cheap["seconds"] == pytest.approx(2e-6)
+    assert cheap["seconds_spread"] == pytest.approx(2e-7)
     # the simplest being the fastest: one measurement, a speed-up of exactly 1
     alone = select.fastest_row(rows[:1], 2.0, rows[0])
     assert alone["speedup_over_simplest"] == 1.0 and alone["speedup_spread"] == 0.0

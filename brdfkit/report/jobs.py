@@ -4,15 +4,16 @@ A job is a plain dict (so that it pickles to any executor)::
 
     {"kind": "check" | "profile" | "reference" | "render" | "fit" | "pair" | "part" | "study",
      "label": "energy of lambert (seed 0)", "params": {...}, "deps": [hash, ...],
-     "hash": sha256 of kind, params, the dependencies' hashes and brdfkit's version}
+     "hash": sha256 of kind, params, the dependencies' hashes, brdfkit's version and code}
 
 Everything a job's result depends on is in ``params`` (material specs, the scene
 file's text, settings (a study's ``[studies.NAME]`` table too), seeds, variant, and
 the spec's plugin files: name, path, SHA-256 and source), so an unchanged job has an
 unchanged hash and a rerun finds it in ``jobs/<hash>/result.json``; a changed plugin
 file changes every hash.  A job writes its files into a temporary folder that is
-renamed to ``jobs/<hash>/`` when it is complete: no half-written job survives a crash.  A failed job writes nothing (it is run
-again next time); its error and traceback go into the report.
+renamed to ``jobs/<hash>/`` when it is complete: no half-written job survives a
+crash.  A failed job writes nothing (it is run again next time); its error and
+traceback go into the report.
 
 A cache is verified, not trusted: a finished job's folder holds ``manifest.json``
 (every file's size and SHA-256, ``result.json`` included), written last.  A job
@@ -31,7 +32,7 @@ import time
 import traceback
 
 from .. import __version__
-from ..io import MANIFEST, make_public_dir, verify_manifest, warn, write_manifest
+from ..io import MANIFEST, code_digest, make_public_dir, verify_manifest, warn, write_manifest
 from ..materials import file_digests
 from ..plugins import ensure_variant
 
@@ -39,11 +40,13 @@ KINDS = ("check", "profile", "reference", "render", "fit", "pair", "part", "stud
 
 
 def job_hash(kind, params, deps=()):
-    """The job's content hash: its kind, parameters, dependencies, brdfkit's version, and
-    the content of every file its materials name (a measured table: an edited file
-    recomputes what uses it)."""
+    """The job's content hash: its kind, parameters, dependencies, brdfkit's version and
+    code (:func:`brdfkit.io.code_digest`: an edit or upgrade recomputes), and the content
+    of every file its materials name (a measured table: an edited file recomputes what
+    uses it)."""
     blob = json.dumps({"kind": kind, "params": params, "deps": sorted(deps),
-                       "brdfkit": __version__, "files": file_digests(params)},
+                       "brdfkit": __version__, "code": code_digest(),
+                       "files": file_digests(params)},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

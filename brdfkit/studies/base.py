@@ -228,6 +228,8 @@ def pm(value, spread, unit=""):
 
     >>> pm(0.012345, 0.0021, " s"), pm(3.14159, None), pm(None, 1)
     ('0.012 ± 0.002 s', '3.1', '-')
+    >>> pm(1.2345, 0.096), pm(1234, 96), pm(-0.0001, 0.002)
+    ('1.2 ± 0.1', '1200 ± 100', '0.000 ± 0.002')
     """
     import math
     if value is None or not math.isfinite(value):
@@ -235,5 +237,7 @@ def pm(value, spread, unit=""):
     if spread is None or not math.isfinite(spread) or spread <= 0:
         return f"{value:.2g}{unit}"
     place = -int(math.floor(math.log10(spread)))
-    return f"{value:.{max(place, 0)}f} ± {spread:.{max(place, 0)}f}{unit}" if place > 0 else \
-        f"{round(value, place):g} ± {round(spread, place):g}{unit}"
+    if round(spread, place) >= 10.0 ** (1 - place):     # 0.096 rounds to 0.1: one digit less
+        place -= 1
+    v, s = round(value, place) + 0.0, round(spread, place)      # + 0.0: no "-0"
+    return f"{v:.{max(place, 0)}f} ± {s:.{max(place, 0)}f}{unit}"

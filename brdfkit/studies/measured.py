@@ -276,6 +276,7 @@ def select_cell(config, fits, timings, reference, scene):
                       f["images"][scene]["noise_constant_se"],
                       f["images"][scene]["noise_relmse"], times.get(f.get("code_path")),
                       config.target, f["images"][scene]["noise_free"]) for f in cands]
+    rows = [r for r in rows if cost.finite_number(r["error"])]     # NaN: no pixel seen
     within = [r for r in rows if r["error"] <= config.tolerance]
     simplest = min(within, key=lambda r: (r["complexity"], r["error"]), default=None)
     closest = min(rows, key=lambda r: r["error"], default=None)

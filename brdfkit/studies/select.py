@@ -457,7 +457,7 @@ def fastest_row(rows, tolerance, simplest):
     best = min(ok, key=lambda r: r["seconds"])
     out = {"model": best["model"], "error": best["error"], "seconds": best["seconds"],
            "seconds_spread": best["seconds_spread"], "complexity": best["complexity"]}
-    if simplest is not None and simplest.get("model") == best["model"]:
+    if simplest is best:
         out.update(speedup_over_simplest=1.0, speedup_spread=0.0)   # one measurement
     elif simplest is not None and best["seconds"] > 0:
         ratio = simplest["seconds"] / best["seconds"]
@@ -488,8 +488,9 @@ def fill_cost(row, timing, target):
     if not cost.finite_number(c):
         c = 0.0 if row["noise_relmse"] == 0 else float("nan")
     seconds = cost.time_to_error(max(c, target), target, sps)
+    # below the target one spp is enough whatever c is: then c's error does not count
     rel = (timing["spread"] / sps if sps > 0 and cost.finite_number(timing["spread"]) else 0.0) + \
-        (se / c if c > 0 and cost.finite_number(se) else 0.0)
+        (se / c if c > target and cost.finite_number(se) else 0.0)
     row.update(seconds=seconds if cost.finite_number(seconds) else None,
                seconds_spread=seconds * rel if cost.finite_number(seconds) else None,
                seconds_per_spp=sps, seconds_per_spp_spread=timing["spread"],
