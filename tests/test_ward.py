@@ -70,7 +70,7 @@ def test_the_roughnesses_belong_to_the_tangent_axes():
 
 @pytest.mark.slow
 def test_on_the_sphere_the_highlight_stretches_along_the_rougher_tangent():
-    """The README's tangent frame: on Mitsuba's sphere dp/du circles the z axis, which in
+    """The tangent frame (docs/plugins.md): on Mitsuba's sphere dp/du circles the z axis, which in
     the scenes points at the camera.  alpha_u < alpha_v stretches the highlight along
     the meridians (radially in the image), alpha_u > alpha_v around the view axis."""
     def img(params):
