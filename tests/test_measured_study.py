@@ -123,7 +123,8 @@ def test_the_command_on_a_folder_writes_json_figures_and_a_select_matrix(tables,
     assert sel["orennayar-0.2"]["simplest"] == "lambert"
     assert sel["ward-0.2"]["closest"] == "ward"
     # every fit's code path and the table's were timed (one timing part per scene)
-    assert set(data["timings"]["point"]) == {"lambert", "ward(form=balanced)", "merl"}
+    assert set(data["timings"]["point"]) == {"lambert", "ward(form=balanced)",
+                                             "merl(sampling=importance)"}
     for c in data["select"]:
         assert c["fastest"]["seconds"] > 0 and c["reference_seconds"] > 0
         assert c["fastest"]["speedup_over_reference"] > 0

@@ -439,7 +439,8 @@ def measured(data, out):
                   f"{num(c.get('simplest_error'), DE_FMT)}</small></td><td>{fastest(c)}</td><td>"
                   f"{esc(c.get('closest') or '-')} (ΔE {num(c.get('closest_error'), DE_FMT)})"
                   f"</td><td>{pm(c.get('reference_seconds'), c.get('reference_seconds_spread'))}"
-                  f" s</td></tr>" for c in data.get("select", []))
+                  f" s<br><small>{esc(c.get('reference_code_path') or '')}</small></td></tr>"
+                  for c in data.get("select", []))
     target = num(data.get("target"), "g")
     select_table = (f"<h3>Simplest and fastest model within ΔE {num(data.get('tolerance'), 'g')}"
                     f"</h3><p class='note'>Fastest: the least time to relMSE {target} (noise "

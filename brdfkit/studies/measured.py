@@ -69,8 +69,8 @@ def default_models():
 def measured_materials(paths, base_dir=None):
     """Materials from ``paths``: a folder is every file in it that a registered measured
     model reads (:func:`brdfkit.models.model_for_file`: MERL's ``.binary``), sorted; such
-    a file is one material named by its stem; anything else a material as the command
-    line writes it."""
+    a file is one material named by its stem, sampled by its lobe strategy
+    (:func:`_from_file`); anything else a material as the command line writes it."""
     out = []
     for text in paths:
         full = text if os.path.isabs(text) or base_dir is None else os.path.join(base_dir, text)
@@ -93,9 +93,14 @@ def measured_materials(paths, base_dir=None):
 
 
 def _from_file(path):
+    """The material of a measured file, sampled by its model's lobe strategy where it has
+    one (merl's importance sampler): the table is rendered as the fitted models are, each
+    by its own lobe sampler, so that its cost and its reference renders' noise are its
+    best (under an environment a cosine-sampled table needed 4.7x the time, docs)."""
     model, param = models.model_for_file(path)
     return Material(os.path.splitext(os.path.basename(path))[0],
-                    model.spec(**{param: os.path.abspath(path)}))
+                    model.spec(**{param: os.path.abspath(path)},
+                               **model.strategies.get("lobe", {})))
 
 
 @dataclasses.dataclass
@@ -289,7 +294,8 @@ def select_cell(config, fits, timings, reference, scene):
             "simplest_seconds_spread": simplest and simplest["seconds_spread"],
             "closest": closest and closest["model"],
             "closest_error": closest and closest["error"], "fastest": fast,
-            "reference_seconds": None, "reference_seconds_spread": None}
+            "reference_seconds": None, "reference_seconds_spread": None,
+            "reference_code_path": cands[0].get("reference_code_path") if cands else None}
     if cands:
         im = cands[0]["images"][scene]
         ref = _cost_row(reference, None, im["reference_noise_constant"],
@@ -426,5 +432,5 @@ def select_lines(cell, tolerance, target):
     closest = f"closest {cell['closest']} (ΔE {cell['closest_error']:.1f})"
     if cell.get("reference_seconds") is not None:
         own = pm(cell["reference_seconds"], cell["reference_seconds_spread"])
-        closest += f"; the table itself {own} s"
+        closest += f"; the table itself ({cell.get('reference_code_path')}) {own} s"
     return out + [closest]
