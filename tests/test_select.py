@@ -251,6 +251,11 @@ def test_simplest_is_the_lowest_rank_within_tolerance_and_fastest_says_its_speed
     select.fill_cost(cheap, {"seconds_per_spp": 2e-6, "spread": 2e-7, "spp": 64}, 1e-3)
     assert cheap["seconds"] == pytest.approx(2e-6)
     assert cheap["seconds_spread"] == pytest.approx(2e-7)
+    # faster than the simplest only within the ratio's error bar: no claim, the simplest
+    tied = [row("lambert", 0, 1.5, 0.004, 0.001), row("phong (fitted)", 1, 0.5, 0.0035)]
+    fast = select.fastest_row(tied, 2.0, tied[0])
+    assert fast["model"] == "lambert" and fast["speedup_over_simplest"] == 1.0
+    assert fast["faster_within_noise"] == "phong (fitted)"
     # the simplest being the fastest: one measurement, a speed-up of exactly 1
     alone = select.fastest_row(rows[:1], 2.0, rows[0])
     assert alone["speedup_over_simplest"] == 1.0 and alone["speedup_spread"] == 0.0

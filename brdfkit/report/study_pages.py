@@ -430,6 +430,8 @@ def measured(data, out):
             ("speedup_over_reference", "speedup_over_reference_spread", "the table's"))
             if f.get(k) is not None and not (k == "speedup_over_simplest" and
                                              f["model"] == c.get("simplest"))]
+        if f.get("faster_within_noise"):
+            ups.append(f"{esc(f['faster_within_noise'])} measured faster, within the noise")
         ups = "".join(" · " + u for u in ups)
         return (f"<b>{esc(f['model'])}</b><br><small>"
                 f"{pm(f.get('seconds'), f.get('seconds_spread'))} s{ups}</small>")
@@ -445,8 +447,10 @@ def measured(data, out):
     select_table = (f"<h3>Simplest and fastest model within ΔE {num(data.get('tolerance'), 'g')}"
                     f"</h3><p class='note'>Fastest: the least time to relMSE {target} (noise "
                     f"constant × seconds per spp, timed per code path and scene), with its "
-                    f"speed-ups over the simplest and over the measured table; value ± spread."
-                    f"</p><table><tr><th>material</th><th>scene</th><th>simplest</th>"
+                    f"speed-ups over the simplest and over the measured table; value ± spread. "
+                    f"In a report the timing shares the cores with other jobs, beyond what the "
+                    f"spread shows: for cost claims run <code>brdfkit study measured</code> "
+                    f"alone.</p><table><tr><th>material</th><th>scene</th><th>simplest</th>"
                     f"<th>fastest (s to relMSE {target})</th><th>closest</th>"
                     f"<th>the table itself</th></tr>{sel}</table>") if sel else ""
     return (f"<h2 id='study-measured'>Study: models fitted to measured materials "

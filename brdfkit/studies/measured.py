@@ -26,8 +26,10 @@ spp, the seconds per spp timed once per code path and scene (the plugin and its
 switches: fitted numbers and a table's content are data to the same kernels) by one
 timing part per scene that renders every model's code path and the references' own,
 interleaved (:func:`brdfkit.studies.select.time_code_paths`, ``repeats`` renders of at
-least ``min_seconds``), while the other parts may be running beside it: the spread says
-how much the machine's load moved.
+least ``min_seconds``).  In a report the other parts may be running beside it, which
+the two interleaved repeats do not average out (measured: a table's time moved 2.5x
+between two runs of one report, its spread 15 %); run alone (:func:`run`, the command
+line: every part one after another in this process) for cost claims.
 
 **Select matrix** per material and scene: ``simplest``, the model of least registry
 complexity within ``tolerance`` (ties to the closer); ``fastest``, the one within it of
@@ -427,6 +429,8 @@ def select_lines(cell, tolerance, target):
         if fast.get("speedup_over_reference") is not None:
             ups.append(pm(fast["speedup_over_reference"],
                           fast.get("speedup_over_reference_spread"), "x") + " the table's")
+        if fast.get("faster_within_noise"):
+            ups.append(f"{fast['faster_within_noise']} measured faster, within the noise")
         out.append(f"fastest {fast['model']} ({pm(fast['seconds'], fast['seconds_spread'])} s "
                    f"to relMSE {target:g}" + (", " + ", ".join(ups) if ups else "") + ");")
     closest = f"closest {cell['closest']} (ΔE {cell['closest_error']:.1f})"

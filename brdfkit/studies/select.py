@@ -72,7 +72,9 @@ Phong, Blinn-Phong < microfacet models), ties in rank to the cheaper and ties in
 (within the larger of the two cost spreads) to the first in the candidate order;
 ``fastest`` is the one with the least time to the noise target, with its
 ``speedup_over_simplest`` and the error bar of that ratio (``speedup_spread``, the two
-cost spreads in quadrature).  ``recommended`` is ``simplest`` ("model no more than a
+cost spreads in quadrature); one not faster than the simplest beyond that error bar
+makes no claim, and the simplest is then the fastest (``faster_within_noise`` names the
+one that measured faster).  ``recommended`` is ``simplest`` ("model no more than a
 scene needs"); none qualifies -> both null.  A scene whose every emitter is a uniform
 environment (the furnace) shows only the directional albedo: its cells say
 ``albedo_only`` true, and a ranking there says nothing about the lobe.
@@ -447,22 +449,31 @@ def _simplest(rows, tolerance):
     return tied[0]
 
 
+def _row_summary(r):
+    return {"model": r["model"], "error": r["error"], "seconds": r["seconds"],
+            "seconds_spread": r["seconds_spread"], "complexity": r["complexity"]}
+
+
 def fastest_row(rows, tolerance, simplest):
     """The row within ``tolerance`` with the least time to the noise target, and its
     speed-up over ``simplest`` with the error bar of that ratio (the two cost spreads
-    in quadrature; exactly 1 when the fastest is the simplest); None if none qualifies."""
+    in quadrature); None if none qualifies.  A fastest row not faster than the simplest
+    beyond that error bar is no claim: then the simplest is the fastest (speed-up exactly
+    1), and ``faster_within_noise`` names the row that measured faster."""
     ok = _usable(rows, tolerance)
     if not ok:
         return None
     best = min(ok, key=lambda r: r["seconds"])
-    out = {"model": best["model"], "error": best["error"], "seconds": best["seconds"],
-           "seconds_spread": best["seconds_spread"], "complexity": best["complexity"]}
+    out = _row_summary(best)
     if simplest is best:
         out.update(speedup_over_simplest=1.0, speedup_spread=0.0)   # one measurement
     elif simplest is not None and best["seconds"] > 0:
         ratio = simplest["seconds"] / best["seconds"]
         rel = math.hypot(_spread(simplest) / simplest["seconds"] if simplest["seconds"] else 0,
                          _spread(best) / best["seconds"])
+        if ratio - 1 <= ratio * rel:                 # not significantly faster
+            return {**_row_summary(simplest), "speedup_over_simplest": 1.0,
+                    "speedup_spread": 0.0, "faster_within_noise": best["model"]}
         out.update(speedup_over_simplest=ratio, speedup_spread=ratio * rel)
     return out
 
