@@ -24,7 +24,7 @@ import os
 import sys
 import time
 
-from .errors import BrdfkitError
+from .errors import BrdfkitError, ParameterError
 from .variant import DEFAULT_VARIANT, SUPPORTED_VARIANTS
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_ERROR, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -294,7 +294,6 @@ def _study_settings(args):
 
 def _reference_pairs(pairs):
     """``--reference MATERIAL=REFERENCE`` pairs as ``{material name: Material}``."""
-    from .errors import ParameterError
     from .materials import resolve
     out = {}
     for pair in pairs or ():
@@ -320,7 +319,6 @@ def cmd_study(args):
         check_output_file(args.json, "--json")
     config = study.Config(**_study_settings(args), seed=args.seed).check("--")
     if getattr(study, "JIT_ONLY", False) and args.variant.startswith("scalar_"):
-        from .errors import ParameterError
         raise ParameterError("--variant", args.variant,
                              f"a JIT variant for study {args.study} (llvm_ad_rgb, "
                              f"llvm_ad_spectral, cuda_ad_rgb, cuda_ad_spectral)")

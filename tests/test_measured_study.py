@@ -167,3 +167,25 @@ models = ["lambert", "ward"]
     assert data["ranks"]["ward-0.2"][0] == "ward"
     html = open(tmp_path / "out" / "index.html").read()
     assert "study-measured" in html and "Median rank" in html
+
+
+def test_a_truncated_table_in_the_folder_is_one_line_naming_it_before_any_work(tables,
+                                                                            tmp_path,
+                                                                            capsys):
+    """A partial download among good tables: the command and a report refuse to start,
+    one line naming the field, the file and what is wrong (exit 2)."""
+    import shutil
+    folder = tmp_path / "tables"
+    shutil.copytree(tables, folder)
+    (folder / "partial.binary").write_bytes((tables / "ward-0.2.binary").read_bytes()[:1000])
+    assert cli.main(["study", "measured", str(folder), "--model", "lambert"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "partial.binary" in err[0] and "truncated" in err[0], err
+    spec = tmp_path / "m.toml"
+    spec.write_text(f'name = "m"\nmaterials = ["lambert"]\nscenes = []\nchecks = ["finite"]\n'
+                    f'[studies.measured]\nreferences = ["{folder}"]\nmodels = ["lambert"]\n')
+    assert cli.main(["report", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "studies.measured.references" in err[0] and \
+        "partial.binary" in err[0], err
+    assert not (tmp_path / "out" / "jobs").exists()

@@ -301,9 +301,9 @@ def _studies(spec, base_dir=None):
         cfg = module(name).Config.from_settings(settings, spec["materials"], spec["seeds"][0],
                                                 prefix=f"studies.{name}", base_dir=base_dir)
         out[name] = cfg.portable_settings(settings)
-        lobed = {id(m): f for f, m in cfg.lobed_materials()}
-        materials += [(f"studies.{name}" + (f".{lobed[id(m)]}" if id(m) in lobed else ""), m,
-                       id(m) in lobed) for m in cfg.all_materials()]
+        lobed = {id(m) for _, m in cfg.lobed_materials()}
+        materials += [(f"studies.{name}.{field}", m, id(m) in lobed)
+                      for field, m in cfg.material_fields()]
     spec["studies"] = out
     return materials
 

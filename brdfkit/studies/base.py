@@ -160,14 +160,18 @@ class StudyConfig:
         """``(field, Material)`` of every material that must have a lobe."""
         return [(f, m) for f in self.LOBED for m in getattr(self, f)]
 
-    def all_materials(self):
-        """Every Material the config holds, in field order (to load them first)."""
+    def material_fields(self):
+        """``(field, Material)`` of every Material the config holds, in field order."""
         out = []
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            out += [v for v in (value if isinstance(value, tuple) else (value,))
+            out += [(f.name, v) for v in (value if isinstance(value, tuple) else (value,))
                     if isinstance(v, Material)]
         return out
+
+    def all_materials(self):
+        """Every Material the config holds, in field order (to load them first)."""
+        return [m for _, m in self.material_fields()]
 
     def portable_settings(self, settings):
         """``settings`` with every material setting replaced by its self-contained
