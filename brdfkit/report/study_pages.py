@@ -10,6 +10,7 @@ import os
 
 from ..studies.base import pm
 from ..studies.fit import fitted_params, reference_alpha
+from ..studies.measured import fastest_notes
 from .markup import DE_FMT, esc, figures_html, num
 
 
@@ -425,14 +426,7 @@ def measured(data, out):
         f = c.get("fastest") or {}
         if not f:
             return "–"
-        ups = [f"{pm(f[k], f.get(e), '×')} {what}" for k, e, what in (
-            ("speedup_over_simplest", "speedup_spread", "the simplest's speed"),
-            ("speedup_over_reference", "speedup_over_reference_spread", "the table's"))
-            if f.get(k) is not None and not (k == "speedup_over_simplest" and
-                                             f["model"] == c.get("simplest"))]
-        if f.get("faster_within_noise"):
-            ups.append(f"{esc(f['faster_within_noise'])} measured faster, within the noise")
-        ups = "".join(" · " + u for u in ups)
+        ups = "".join(" · " + esc(u) for u in fastest_notes(c, "×"))
         return (f"<b>{esc(f['model'])}</b><br><small>"
                 f"{pm(f.get('seconds'), f.get('seconds_spread'))} s{ups}</small>")
 

@@ -15,6 +15,7 @@ name for the library (no prefix).
 """
 
 import dataclasses
+import math
 import typing
 
 from ..errors import ParameterError
@@ -235,7 +236,6 @@ def pm(value, spread, unit=""):
     >>> pm(1.2345, 0.096), pm(1234, 96), pm(-0.0001, 0.002)
     ('1.2 ± 0.1', '1200 ± 100', '0.000 ± 0.002')
     """
-    import math
     if value is None or not math.isfinite(value):
         return "-"
     if spread is None or not math.isfinite(spread) or spread <= 0:

@@ -57,7 +57,7 @@ from .base import StudyConfig, check_int, check_number, check_scene, material_ta
 from .fit import scene_list
 from .fit_brdf import METRICS, fit_model, fit_one
 from .select import check_cost_settings, code_path, converged, fastest_row, fill_cost, \
-    time_code_paths
+    speedup, time_code_paths
 
 #: The study queries BSDFs in Dr.Jit arrays.
 JIT_ONLY = True
@@ -306,10 +306,8 @@ def select_cell(config, fits, timings, reference, scene):
         cell.update(reference_seconds=ref["seconds"],
                     reference_seconds_spread=ref["seconds_spread"])
         if fast and cost.finite_number(ref["seconds"]) and fast["seconds"] > 0:
-            ratio = ref["seconds"] / fast["seconds"]
-            rel = math.hypot((ref["seconds_spread"] or 0) / ref["seconds"] if ref["seconds"]
-                             else 0, (fast["seconds_spread"] or 0) / fast["seconds"])
-            fast.update(speedup_over_reference=ratio, speedup_over_reference_spread=ratio * rel)
+            ratio, spread = speedup(ref, fast)
+            fast.update(speedup_over_reference=ratio, speedup_over_reference_spread=spread)
     return cell
 
 
@@ -413,24 +411,31 @@ def summary(data):
     return lines
 
 
+def fastest_notes(cell, times="x"):
+    """What a cell's fastest model is said with: its speed-ups over the simplest (unless
+    it is the simplest) and over the table (value ± spread to the spread's digit, then
+    ``times``), and the model that measured faster within the noise; plain text."""
+    fast = cell.get("fastest") or {}
+    out = [f"{pm(fast[k], fast.get(e), times)} {what}" for k, e, what in (
+        ("speedup_over_simplest", "speedup_spread", "the simplest's speed"),
+        ("speedup_over_reference", "speedup_over_reference_spread", "the table's"))
+        if fast.get(k) is not None and not (k == "speedup_over_simplest" and
+                                            fast["model"] == cell.get("simplest"))]
+    if fast.get("faster_within_noise"):
+        out.append(f"{fast['faster_within_noise']} measured faster, within the noise")
+    return out
+
+
 def select_lines(cell, tolerance, target):
-    """A select cell in words: simplest, fastest with its speed-ups (value ± spread to the
-    spread's digit), closest, the table's own time."""
+    """A select cell in words: simplest, fastest with its speed-ups (:func:`fastest_notes`),
+    closest, the table's own time."""
     where = f"{cell['reference']} in {os.path.basename(cell['scene'])}:"
     if not cell.get("closest"):
         return [where, "no converged fit"]
     out = [where, f"simplest within ΔE {tolerance:g}: {cell['simplest'] or 'none'};"]
     fast = cell.get("fastest")
     if fast:
-        ups = []
-        if fast.get("speedup_over_simplest") is not None and fast["model"] != cell["simplest"]:
-            ups.append(pm(fast["speedup_over_simplest"], fast.get("speedup_spread"), "x") +
-                       " the simplest's speed")
-        if fast.get("speedup_over_reference") is not None:
-            ups.append(pm(fast["speedup_over_reference"],
-                          fast.get("speedup_over_reference_spread"), "x") + " the table's")
-        if fast.get("faster_within_noise"):
-            ups.append(f"{fast['faster_within_noise']} measured faster, within the noise")
+        ups = fastest_notes(cell)
         out.append(f"fastest {fast['model']} ({pm(fast['seconds'], fast['seconds_spread'])} s "
                    f"to relMSE {target:g}" + (", " + ", ".join(ups) if ups else "") + ");")
     closest = f"closest {cell['closest']} (ΔE {cell['closest_error']:.1f})"

@@ -454,6 +454,15 @@ def _row_summary(r):
             "seconds_spread": r["seconds_spread"], "complexity": r["complexity"]}
 
 
+def speedup(slow, fast):
+    """(ratio, spread) of ``slow``'s seconds over ``fast``'s: the relative cost spreads
+    of the two rows in quadrature."""
+    ratio = slow["seconds"] / fast["seconds"]
+    rel = math.hypot(_spread(slow) / slow["seconds"] if slow["seconds"] else 0,
+                     _spread(fast) / fast["seconds"])
+    return ratio, ratio * rel
+
+
 def fastest_row(rows, tolerance, simplest):
     """The row within ``tolerance`` with the least time to the noise target, and its
     speed-up over ``simplest`` with the error bar of that ratio (the two cost spreads
@@ -468,13 +477,11 @@ def fastest_row(rows, tolerance, simplest):
     if simplest is best:
         out.update(speedup_over_simplest=1.0, speedup_spread=0.0)   # one measurement
     elif simplest is not None and best["seconds"] > 0:
-        ratio = simplest["seconds"] / best["seconds"]
-        rel = math.hypot(_spread(simplest) / simplest["seconds"] if simplest["seconds"] else 0,
-                         _spread(best) / best["seconds"])
-        if ratio - 1 <= ratio * rel:                 # not significantly faster
+        ratio, spread = speedup(simplest, best)
+        if ratio - 1 <= spread:                      # not significantly faster
             return {**_row_summary(simplest), "speedup_over_simplest": 1.0,
                     "speedup_spread": 0.0, "faster_within_noise": best["model"]}
-        out.update(speedup_over_simplest=ratio, speedup_spread=ratio * rel)
+        out.update(speedup_over_simplest=ratio, speedup_spread=spread)
     return out
 
 
