@@ -20,21 +20,14 @@ missing (Mitsuba will say so when it loads it).
 """
 
 import ast
-import hashlib
 import os
 import re
+
+from .io import sha256_file_cached
 
 _XML_NAMES = (re.compile(r"""<string\s+name\s*=\s*["']filename["']\s+value\s*=\s*["']"""
                          r"""([^"']+)["']"""),
               re.compile(r"""<(?:include|spectrum)\b[^>]*\bfilename\s*=\s*["']([^"']+)["']"""))
-
-
-def _sha256(path):
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def names_in(obj):
@@ -91,7 +84,7 @@ def digest(obj, dirs, _seen=None):
         if path in seen:
             continue
         seen.add(path)
-        out[name] = _sha256(path)
+        out[name] = sha256_file_cached(path)
         if path.endswith(".xml"):
             try:
                 with open(path, encoding="utf-8") as f:
@@ -146,7 +139,7 @@ def plugin_modules(path, source):
                 os.path.join(root, f) for root, _, fs in os.walk(found) for f in fs
                 if f.endswith(".py"))
             for file in files:
-                out[os.path.relpath(file, folder)] = _sha256(file)
+                out[os.path.relpath(file, folder)] = sha256_file_cached(file)
                 try:
                     with open(file, encoding="utf-8") as f:
                         todo.append(f.read())

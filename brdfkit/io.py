@@ -176,6 +176,20 @@ def sha256_file(path, chunk=1 << 20):
     return h.hexdigest()
 
 
+_DIGESTS = {}
+
+
+def sha256_file_cached(path):
+    """:func:`sha256_file`, read once per (path, size, mtime) in this process: for cache
+    keys, which ask for the same inputs (a 33 MB measured table) many times.  A cached
+    job's own files are verified with :func:`sha256_file`, read each time."""
+    st = os.stat(path)
+    key = (path, st.st_size, st.st_mtime_ns)
+    if key not in _DIGESTS:
+        _DIGESTS[key] = sha256_file(path)
+    return _DIGESTS[key]
+
+
 #: The file kinds whose content makes brdfkit's results: its code, scenes, templates.
 CODE_SUFFIXES = (".py", ".xml", ".toml", ".html")
 _CODE_DIGEST = []
@@ -187,11 +201,12 @@ def code_digest():
     that a result computed by other code (an upgrade, an edit) is never reused (the
     version number alone does not change with every edit).  Computed once per process."""
     if not _CODE_DIGEST:
-        import brdfkit
-        import mitsuba_plugins
+        import importlib.util
         h = hashlib.sha256()
-        for pkg in (brdfkit, mitsuba_plugins):
-            root = os.path.dirname(os.path.abspath(pkg.__file__))
+        # the packages' folders found without importing them (no import cycle)
+        roots = (os.path.dirname(os.path.abspath(__file__)),
+                 os.path.dirname(importlib.util.find_spec("mitsuba_plugins").origin))
+        for root in roots:
             for d, dirs, files in sorted(os.walk(root)):
                 dirs[:] = sorted(x for x in dirs if x != "__pycache__")
                 for f in sorted(files):

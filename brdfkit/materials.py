@@ -20,7 +20,7 @@ import xml.etree.ElementTree as ET
 
 from . import models as _models
 from .errors import ParameterError
-from .io import sha256_file
+from .io import sha256_file_cached
 from .models.base import RGB_VARIANTS_KEY
 from .variant import DEFAULT_VARIANT
 
@@ -150,9 +150,6 @@ def _absolute_files(spec, base_dir):
     return out
 
 
-_DIGESTS = {}
-
-
 def file_digests(obj):
     """``{path: sha256}`` of every file parameter in the material specs found anywhere in
     ``obj`` (nested dicts and lists: a job's parameters), read once per (path, size,
@@ -171,14 +168,9 @@ def file_digests(obj):
     walk(obj)
     for path in found:
         try:
-            st = os.stat(path)
+            found[path] = sha256_file_cached(path)
         except OSError:
             found[path] = "missing"
-            continue
-        key = (path, st.st_size, st.st_mtime_ns)
-        if key not in _DIGESTS:
-            _DIGESTS[key] = sha256_file(path)
-        found[path] = _DIGESTS[key]
     return found
 
 
