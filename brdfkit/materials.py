@@ -22,6 +22,7 @@ from . import models as _models
 from .errors import ParameterError
 from .io import sha256_file_cached
 from .models.base import RGB_VARIANTS_KEY
+from .threads import exr_safe
 from .variant import DEFAULT_VARIANT
 
 #: The key of a :class:`Material` spec holding a ``<bsdf>`` element as XML text.
@@ -63,7 +64,8 @@ class Material:
             check_bsdf_type(self.spec.get("type"), self.name, self.plugin_name)
             loader, arg = mi.load_dict, for_variant(self.spec)
         try:
-            obj = loader(arg)
+            with exr_safe():            # a bitmap texture may be an EXR
+                obj = loader(arg)
         except Exception as exc:        # Mitsuba wraps plugin errors in RuntimeError
             raise ParameterError("material", self.name, _load_error_hint(exc)) from None
         if not isinstance(obj, mi.BSDF):

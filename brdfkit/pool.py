@@ -47,16 +47,25 @@ def die_with_parent(parent_pid):
     threading.Thread(target=watch, name="brdfkit-parent-watchdog", daemon=True).start()
 
 
-def init_worker(variant, plugins=(), parent_pid=None):
+def default_workers():
+    """The pools' default size: two processes, or one on a single core."""
+    return min(2, os.cpu_count() or 1)
+
+
+def init_worker(variant, plugins=(), parent_pid=None, threads=None):
     """A worker's start: die with ``parent_pid``, ignore Ctrl-C (it goes to the whole
     process group: the parent handles it and ends the workers; a worker must not die of
-    it half-way through writing a job), set ``variant`` and run the user's plugin
+    it half-way through writing a job), give Dr.Jit ``threads`` threads (None: its
+    default; see :mod:`brdfkit.threads`), set ``variant`` and run the user's plugin
     records.  A failure there is left to each job, which runs the same setup again
     (:func:`brdfkit.plugins.ensure_variant`) and reports it as its own error."""
     if parent_pid is not None:
         die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     from .plugins import ensure_variant
+    if threads is not None:
+        from .threads import limit
+        limit(threads)
     try:
         ensure_variant(variant, plugins)
     except Exception:
@@ -129,7 +138,7 @@ class ProcessPool:
     dead worker breaks the whole pool, and a running job cannot be stopped."""
 
     def __init__(self, initializer, initargs=(), workers=None, job_timeout=None):
-        self.workers = workers or min(2, os.cpu_count() or 1)
+        self.workers = workers or default_workers()
         self.job_timeout = job_timeout
         self._ctx = multiprocessing.get_context("spawn")
         self._init = (initializer, tuple(initargs))

@@ -22,6 +22,7 @@ import numpy as np
 from . import inputs, scenes
 from .errors import ParameterError
 from .io import atomic_path, atomic_write_json, code_digest
+from .threads import exr_safe
 
 #: Samples (pixels x spp) per pass; a pass of this size takes about 0.1-1 s on 2 cores.
 PASS_SAMPLES = 1 << 21
@@ -259,7 +260,7 @@ def write_outputs(result, folder):
     """Write ``image.exr`` (linear), ``image.png`` (sRGB) and ``render.json`` into ``folder``."""
     import mitsuba as mi
     os.makedirs(folder, exist_ok=True)
-    with atomic_path(os.path.join(folder, "image.exr")) as tmp:
+    with atomic_path(os.path.join(folder, "image.exr")) as tmp, exr_safe():
         mi.Bitmap(result.image).write(tmp)
     with atomic_path(os.path.join(folder, "image.png")) as tmp:
         mi.Bitmap(srgb8(result.image)).write(tmp)
@@ -269,7 +270,8 @@ def write_outputs(result, folder):
 
 def read_exr(path):
     import mitsuba as mi
-    return np.array(mi.Bitmap(path), dtype=np.float32)[..., :3]
+    with exr_safe():
+        return np.array(mi.Bitmap(path), dtype=np.float32)[..., :3]
 
 
 def reference_key(scene, material, res, spp, seed=0, scene_params=None):
@@ -362,10 +364,10 @@ def reference(scene, material, res, spp, cache_dir=None, seed=0, progress=True,
     noise_files = {}
     for kind in NOISE_KINDS:         # written first: the sidecar, last, names them all
         extra = f"{path[:-4]}.{kind}.exr"
-        with atomic_path(extra) as tmp:
+        with atomic_path(extra) as tmp, exr_safe():
             mi.Bitmap(np.asarray(getattr(result, kind), np.float32)).write(tmp)
         noise_files[kind] = file_record(extra)
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp, exr_safe():
         mi.Bitmap(result.image).write(tmp)
     atomic_write_json(path[:-4] + ".json", {**result.record(), "file": file_record(path),
                                            "noise_files": noise_files})

@@ -24,6 +24,7 @@ from importlib import resources
 from .errors import ParameterError
 from .materials import for_variant
 from .mitsuba_xml import bsdf_element
+from .threads import exr_safe
 
 MATERIAL_ID = "material"
 
@@ -194,7 +195,8 @@ def load(scene, material=None, **params):
     search_path = list(resolver)
     resolver.prepend(os.path.dirname(path))
     try:
-        return mi.load_string(text, **args)
+        with exr_safe():                # an environment map or texture may be an EXR
+            return mi.load_string(text, **args)
     except Exception as exc:
         lines = [t.strip() for t in str(exc).splitlines() if t.strip()] or [str(exc)]
         last = max([i for i, t in enumerate(lines) if t.startswith("[")] or [len(lines) - 1])

@@ -16,6 +16,7 @@ Traceback (most recent call last):
 AssertionError: energy: max albedo 1.2000 at 0 deg; albedo > 1 at 0, 6, 12, ...
 """
 
+from .threads import exr_safe
 from .validate import CHECKS, validate
 
 
@@ -25,7 +26,8 @@ def as_bsdf(bsdf):
     JSON, FILE.xml)."""
     import mitsuba as mi
     if isinstance(bsdf, dict):
-        return mi.load_dict(bsdf)
+        with exr_safe():                # a bitmap texture may be an EXR
+            return mi.load_dict(bsdf)
     if isinstance(bsdf, str):
         from .materials import resolve
         return resolve(bsdf).load()

@@ -1,9 +1,17 @@
 """Shared fixtures.  Every test runs in ``llvm_ad_rgb`` unless it sets another variant."""
 
+import os
+
 import numpy as np
 import pytest
 
 import brdfkit
+from brdfkit import threads
+
+# pytest-xdist's workers share the cores as the report's do: each its share of Dr.Jit's
+# threads (brdfkit.threads: nanothread's spinning threads would slow the others)
+if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):
+    threads.limit(threads.per_worker(int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
 
 
 @pytest.fixture(autouse=True)

@@ -348,7 +348,9 @@ def test_xml_texture_paths_are_relative_to_the_xml_file(tmp_path, monkeypatch):
     import numpy as np
     d = tmp_path / "mat"
     d.mkdir()
-    mi.Bitmap(np.full((2, 2, 3), 0.5, np.float32)).write(str(d / "tex.exr"))
+    from brdfkit.threads import exr_safe
+    with exr_safe():
+        mi.Bitmap(np.full((2, 2, 3), 0.5, np.float32)).write(str(d / "tex.exr"))
     (d / "textured.xml").write_text(
         '<bsdf type="diffuse"><texture type="bitmap" name="reflectance">'
         '<string name="filename" value="tex.exr"/></texture></bsdf>')

@@ -20,17 +20,21 @@ import os
 import time
 
 from ..errors import EnvironmentProblem, ParameterError
-from ..pool import JobCrashed, JobTimedOut, ProcessPool, init_worker
+from ..pool import JobCrashed, JobTimedOut, ProcessPool, default_workers, init_worker
+from ..threads import per_worker
 
 class LocalExecutor(ProcessPool):
     """The report's local pool (:class:`brdfkit.pool.ProcessPool`): each worker sets
-    the variant and runs the user's plugin files at start."""
+    the variant and runs the user's plugin files at start, and its Dr.Jit has its
+    share of the cores (:func:`brdfkit.threads.per_worker`: two workers on two cores
+    run one thread each, which nanothread's spinning threads would otherwise slow)."""
 
     name = "local"
 
     def __init__(self, variant, workers=None, plugins=(), job_timeout=None):
-        super().__init__(init_worker, (variant, list(plugins), os.getpid()), workers,
-                         job_timeout)
+        workers = workers or default_workers()
+        super().__init__(init_worker, (variant, list(plugins), os.getpid(),
+                                       per_worker(workers)), workers, job_timeout)
 
 
 def check_scheduler_address(address):
@@ -94,7 +98,7 @@ class DaskExecutor:
             # pool.  Saturation 1: no job waits assigned to a busy worker.
             with dask.config.set({"distributed.scheduler.worker-saturation": 1.0,
                                   "distributed.scheduler.allowed-failures": 0}):
-                self.cluster = LocalCluster(n_workers=workers or min(2, os.cpu_count() or 1),
+                self.cluster = LocalCluster(n_workers=workers or default_workers(),
                                             threads_per_worker=1, processes=processes,
                                             dashboard_address=None)
             self.client = Client(self.cluster)

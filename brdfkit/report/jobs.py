@@ -359,12 +359,13 @@ def _write_images(result, tmp):
 
     from ..io import atomic_path
     from ..render import write_outputs
+    from ..threads import exr_safe
     write_outputs(result, tmp)
     files = {"exr": "image.exr", "png": "image.png", "render": "render.json"}
     for key in ("variance", "noise"):
         value = getattr(result, key, None)
         if value is not None:
-            with atomic_path(os.path.join(tmp, f"{key}.exr")) as path:
+            with atomic_path(os.path.join(tmp, f"{key}.exr")) as path, exr_safe():
                 mi.Bitmap(value).write(path)
             files[key] = f"{key}.exr"
     return files

@@ -51,6 +51,12 @@ DEFAULT_ANGLES = (0.0, 45.0, 80.0)
 REL_TOL = 1e-3
 ALLOWED_FRACTION = 1e-3
 POOL = 5.0
+#: The smallest normal float32.  An ``eval`` below it is black: whether a denormal
+#: survives depends on the thread a kernel ran on (nanothread's threads flush
+#: denormals to zero, a launch run at once on the caller's thread does not), so a
+#: sampler's weight computed in one kernel may be 0 where ``eval``, in another, is
+#: 1e-39; that sample is drawn all the same.
+FLOAT32_MIN = float(np.finfo(np.float32).tiny)
 #: Budget of the chi-square cells' cubature (a density cut off at the horizon
 #: near a sharp lobe's centre needs many boxes along the cut; beyond the budget
 #: the remaining error enters the statistic, see :func:`chi_square`).
@@ -91,8 +97,8 @@ def _draw(bsdfs, wi, which, samples, seed, reflection_only):
     direction is finite, its ``sample().pdf`` and ``pdf()`` at its direction are
     positive (and, without transmission, it lies above the surface), and its
     weight is non-zero or ``eval`` is 0 there.  A zero weight where the BSDF is
-    black (Lambert with reflectance 0, a Phong lobe beyond 90 degrees) is still
-    a sample of the distribution; a zero weight where ``eval`` is not 0 is
+    black (Lambert with reflectance 0, a Phong lobe beyond 90 degrees; ``eval``
+    below :data:`FLOAT32_MIN`) is still a sample of the distribution; a zero weight where ``eval`` is not 0 is
     Mitsuba's "no sample" (a rejected microfacet configuration), whose
     direction is not drawn from ``pdf()``."""
     n_r = len(wi)
@@ -108,8 +114,9 @@ def _draw(bsdfs, wi, which, samples, seed, reflection_only):
     for c in range(len(weight)):
         weight_ok &= dr.isfinite(weight[c])
     bad = int(dr.count(~weight_ok)[0]) + int(dr.count(drawn & ~dr.isfinite(density))[0])
-    # a zero weight is a black direction where eval is 0 there, else a rejection
-    black = query.channel_max(dr.abs(value)) == 0
+    # a zero weight is a black direction where eval is 0 (or denormal) there, else a
+    # rejection
+    black = query.channel_max(dr.abs(value)) < FLOAT32_MIN
     live = query.channel_max(dr.abs(weight)) > 0
     valid = drawn & dr.isfinite(density) & (density > 0) & (live | black)
     sel = dr.compress((idx - region * samples) < PROBES)

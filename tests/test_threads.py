@@ -1,0 +1,175 @@
+"""Dr.Jit's threads in worker processes (brdfkit.threads): each worker of a pool that
+fills the machine gets its share, and OpenEXR I/O still runs with one thread."""
+
+import os
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+
+import pytest
+
+from brdfkit import threads
+
+
+def test_each_worker_gets_its_share_of_the_cores_and_at_least_one_thread():
+    n = threads.cores()
+    assert threads.per_worker(1) == n
+    assert threads.per_worker(2) == max(1, n // 2)
+    assert threads.per_worker(n + 1) == 1
+    assert threads.per_worker(0) == n          # "no count" is one worker
+
+
+def test_exr_safe_gives_one_worker_thread_and_restores_the_count_after_nesting():
+    import drjit as dr
+    before = dr.thread_count()
+    try:
+        threads.limit(1)
+        with threads.exr_safe():
+            assert dr.thread_count() == 2
+            with threads.exr_safe():
+                assert dr.thread_count() == 2
+            assert dr.thread_count() == 2           # the outer block still holds it
+        assert dr.thread_count() == 1
+        threads.limit(3)
+        with threads.exr_safe():
+            assert dr.thread_count() == 3           # enough already: left alone
+        assert dr.thread_count() == 3
+    finally:
+        dr.set_thread_count(before)
+
+
+def test_exr_safe_holds_the_threads_until_the_last_of_several_threads_leaves():
+    import drjit as dr
+    before = dr.thread_count()
+    seen, inside, release = [], threading.Event(), threading.Event()
+
+    def slow():
+        with threads.exr_safe():
+            inside.set()
+            release.wait(10)
+            seen.append(dr.thread_count())
+
+    try:
+        threads.limit(1)
+        t = threading.Thread(target=slow)
+        t.start()
+        assert inside.wait(10)
+        with threads.exr_safe():
+            pass                                    # ends first: must not restore 1
+        release.set()
+        t.join(10)
+        assert seen == [2] and dr.thread_count() == 1
+    finally:
+        dr.set_thread_count(before)
+
+
+#: Run in a child: one Dr.Jit thread, then every EXR path brdfkit has (an image written
+#: and read back, a material with an EXR bitmap texture, a scene), each timed.
+_CHILD = textwrap.dedent("""
+    import os, sys, time
+    import numpy as np
+    import brdfkit, drjit as dr, mitsuba as mi
+    from brdfkit import threads
+    from brdfkit.materials import resolve
+    from brdfkit.render import read_exr, render, write_outputs
+    brdfkit.set_variant("llvm_ad_rgb")
+    threads.limit(1)
+    d = sys.argv[1]
+    print("ready", flush=True)
+    if sys.argv[2] == "bare":                       # Mitsuba's own path, unguarded
+        mi.Bitmap(np.full((4, 4, 3), 0.5, np.float32)).write(os.path.join(d, "bare.exr"))
+        print("done", flush=True)
+        sys.exit(0)
+    with threads.exr_safe():
+        mi.Bitmap(np.full((4, 4, 3), 0.25, np.float32)).write(os.path.join(d, "tex.exr"))
+    assert dr.thread_count() == 1
+    m = resolve('{"type": "diffuse", "reflectance": {"type": "bitmap", "filename": "%s"}}'
+                % os.path.join(d, "tex.exr"))
+    m.load()
+    res = render("point", m, spp=4, res=8, progress=False)
+    write_outputs(res, os.path.join(d, "out"))
+    img = read_exr(os.path.join(d, "out", "image.exr"))
+    assert img.shape == (8, 8, 3) and dr.thread_count() == 1
+    print("done", flush=True)
+""")
+
+
+def _run_child(tmp_path, mode, limit_s):
+    """(finished, seconds after the child's imports): the child is killed at ``limit_s``."""
+    p = subprocess.Popen([sys.executable, "-c", _CHILD, str(tmp_path), mode],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready", p.stderr.read()
+        t0 = time.monotonic()
+        try:
+            out, err = p.communicate(timeout=limit_s)
+        except subprocess.TimeoutExpired:
+            return False, time.monotonic() - t0
+        assert p.returncode == 0, err
+        return "done" in out, time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
+@pytest.mark.slow
+def test_with_one_thread_every_exr_path_of_brdfkit_finishes(tmp_path):
+    finished, _ = _run_child(tmp_path, "guarded", 120)
+    assert finished
+
+
+@pytest.mark.slow
+def test_mitsuba_itself_still_hangs_on_an_exr_write_with_one_thread(tmp_path):
+    """Why the guard exists (Mitsuba 3.9.1): when this fails, Mitsuba has mended its
+    EXR thread pool and :func:`brdfkit.threads.exr_safe` may go.  A 4 x 4 write takes
+    milliseconds; 10 s without an answer is the deadlock."""
+    finished, _ = _run_child(tmp_path, "bare", 10)
+    assert not finished
+
+
+_FLUSHED = textwrap.dedent("""
+    import brdfkit, mitsuba as mi
+    from brdfkit import threads
+    from brdfkit.materials import resolve
+    from brdfkit.render import render
+    from brdfkit.validate import sampling
+    brdfkit.set_variant("llvm_ad_rgb")
+    threads.limit(1)
+    render("point", resolve("phong-brdf"), spp=4, res=16, progress=False)
+    rec = sampling.sampling(mi.load_dict({"type": "phong", "sampling": "cosine",
+                                          "diffuse_reflectance": 0.0, "exponent": 10}), seed=1)
+    print(" ".join(repr(r["sampled_mass"]) for r in rec.figures["per_angle"]))
+""")
+
+
+@pytest.mark.slow
+def test_a_sample_whose_eval_is_denormal_counts_whatever_thread_flushed_its_weight():
+    """With one thread, after a render, some kernels run under nanothread's
+    flush-to-zero and some not: a Phong lobe's eval of 1e-39 beside a weight flushed
+    to 0 made 37 of 3 million correct samples 'rejections' (sampled mass 0.99998)."""
+    out = subprocess.run([sys.executable, "-c", _FLUSHED], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert [float(m) for m in out.stdout.split()] == [1.0, 1.0, 1.0]
+
+
+def _count():
+    import drjit as dr
+    return dr.thread_count()
+
+
+def test_the_report_pools_workers_run_their_share_of_threads():
+    from brdfkit.report.executors import LocalExecutor
+    sys.path.insert(0, os.path.dirname(__file__))
+    ex = LocalExecutor("llvm_ad_rgb", workers=2)
+    try:
+        futs = {ex.submit(_count) for _ in range(2)}
+        left = set(futs)
+        while left:
+            _, left = ex.wait_first(left)
+        assert {ex.result(f) for f in futs} == {threads.per_worker(2)}
+    finally:
+        ex.close()
