@@ -4,10 +4,9 @@ Dr.Jit runs LLVM kernels on nanothread, whose worker threads spin for up to 20 m
 (``NANOTHREAD_MAX_IDLE_MS``) after each task before they sleep.  brdfkit's jobs
 launch many small kernels with Python and numpy work between them, so an idle
 worker thread spins through most of that work: two worker processes of a 2-core
-machine, each with its own two-thread pool, take one core from each other.  Timed
-on 2 cores (AMD EPYC, the report's stability sweep, 24 parts; 2026-12-21): one
-process, 2 threads 54.5 s, 1 thread 59.1 s; two processes, 2 threads each 38-47 s,
-1 thread each 27-28 s.  So a pool of worker processes that fills the machine gives
+machine, each with its own two-thread pool, take one core from each other (the
+report's stability sweep ran in 38-52 s that way, in 24-28 s with one thread each:
+docs/performance.md).  So a pool of worker processes that fills the machine gives
 each worker ``cores // workers`` threads (:func:`per_worker`, :func:`limit`).
 
 Mitsuba 3.9.1 deadlocks reading or writing an OpenEXR file when Dr.Jit has one
