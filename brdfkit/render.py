@@ -260,8 +260,7 @@ def write_outputs(result, folder):
     """Write ``image.exr`` (linear), ``image.png`` (sRGB) and ``render.json`` into ``folder``."""
     import mitsuba as mi
     os.makedirs(folder, exist_ok=True)
-    with atomic_path(os.path.join(folder, "image.exr")) as tmp, exr_safe():
-        mi.Bitmap(result.image).write(tmp)
+    write_exr(os.path.join(folder, "image.exr"), result.image)
     with atomic_path(os.path.join(folder, "image.png")) as tmp:
         mi.Bitmap(srgb8(result.image)).write(tmp)
     atomic_write_json(os.path.join(folder, "render.json"), result.record())
@@ -272,6 +271,13 @@ def read_exr(path):
     import mitsuba as mi
     with exr_safe():
         return np.array(mi.Bitmap(path), dtype=np.float32)[..., :3]
+
+
+def write_exr(path, image):
+    """Write ``image`` (H, W, C) to the EXR ``path`` atomically (:func:`read_exr`'s twin)."""
+    import mitsuba as mi
+    with atomic_path(path) as tmp, exr_safe():
+        mi.Bitmap(np.asarray(image, np.float32)).write(tmp)
 
 
 def reference_key(scene, material, res, spp, seed=0, scene_params=None):
@@ -360,15 +366,12 @@ def reference(scene, material, res, spp, cache_dir=None, seed=0, progress=True,
         return image, path, True
     result = render_reference(scene, material, spp, res, seed, progress, noise=True,
                               **scene_params)
-    import mitsuba as mi
     noise_files = {}
     for kind in NOISE_KINDS:         # written first: the sidecar, last, names them all
         extra = f"{path[:-4]}.{kind}.exr"
-        with atomic_path(extra) as tmp, exr_safe():
-            mi.Bitmap(np.asarray(getattr(result, kind), np.float32)).write(tmp)
+        write_exr(extra, getattr(result, kind))
         noise_files[kind] = file_record(extra)
-    with atomic_path(path) as tmp, exr_safe():
-        mi.Bitmap(result.image).write(tmp)
+    write_exr(path, result.image)
     atomic_write_json(path[:-4] + ".json", {**result.record(), "file": file_record(path),
                                            "noise_files": noise_files})
     return result.image, path, False

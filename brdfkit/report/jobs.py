@@ -355,18 +355,13 @@ def _run_profile(job, tmp, out):
 def _write_images(result, tmp):
     """The render's EXR, PNG and record; with its noise measured, its per-pixel
     variance and noise-only image too (``variance.exr``, ``noise.exr``)."""
-    import mitsuba as mi
-
-    from ..io import atomic_path
-    from ..render import write_outputs
-    from ..threads import exr_safe
+    from ..render import write_exr, write_outputs
     write_outputs(result, tmp)
     files = {"exr": "image.exr", "png": "image.png", "render": "render.json"}
     for key in ("variance", "noise"):
         value = getattr(result, key, None)
         if value is not None:
-            with atomic_path(os.path.join(tmp, f"{key}.exr")) as path, exr_safe():
-                mi.Bitmap(value).write(path)
+            write_exr(os.path.join(tmp, f"{key}.exr"), value)
             files[key] = f"{key}.exr"
     return files
 
