@@ -1,7 +1,6 @@
 """Dr.Jit's threads in worker processes (brdfkit.threads): each worker of a pool that
 fills the machine gets its share, and OpenEXR I/O still runs with one thread."""
 
-import os
 import subprocess
 import sys
 import textwrap
@@ -163,7 +162,6 @@ def _count():
 
 def test_the_report_pools_workers_run_their_share_of_threads():
     from brdfkit.report.executors import LocalExecutor
-    sys.path.insert(0, os.path.dirname(__file__))
     ex = LocalExecutor("llvm_ad_rgb", workers=2)
     try:
         futs = {ex.submit(_count) for _ in range(2)}
