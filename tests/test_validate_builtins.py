@@ -122,6 +122,23 @@ def test_blendbsdf_of_one_sided_bsdfs_gives_no_samples_with_nan_weights_below_th
     assert results["finite"].figures["bad_count"] == 0
 
 
+def test_region_lanes_query_each_lane_s_own_bsdf_and_incidence(llvm_rgb):
+    """query.per_region (the quadratures' integrands): lane i gets BSDF which[own[i]] at
+    incidence wi[own[i]], the values each BSDF gives queried alone at those directions."""
+    bsdfs = [mi.load_dict({"type": "roughconductor", "alpha": a}) for a in (0.05, 0.3, 0.8)]
+    wi = query.incident([0.0, 40.0, 70.0, 85.0])
+    which = np.array([2, 0, 1, 0])
+    gen = np.random.default_rng(3)
+    own = gen.integers(0, len(wi), 5000)
+    wo = query.spherical(np.arccos(gen.random(len(own))), 2 * np.pi * gen.random(len(own)))
+    got = query.evaluate(*query.per_region(bsdfs, wi, which)(own), wo)
+    want = np.zeros_like(got)
+    for r in range(len(wi)):
+        lane = own == r
+        want[:, lane] = query.evaluate(bsdfs[which[r]], wi[own[lane]], wo[lane])
+    assert (want > 0).mean() > 0.3 and np.array_equal(got, want)
+
+
 def test_mitsuba_eta_squared_convention_in_each_transport_mode(llvm_rgb):
     """Raw Mitsuba, no validator: across air -> glass (eta = 1.5),
     radiance f(wi, wo) / f(wo, wi) = 1/eta^2, importance = eta^2, and

@@ -167,8 +167,10 @@ def quadrature(bsdfs, angles, mode=MODE, counter=None, **kwargs):
     wi, which = _regions(bsdfs, angles)
     z_range = (-1.0, 1.0) if has_transmission(bsdfs[0]) else (0.0, 1.0)
 
+    lanes = query.per_region(bsdfs, wi, which)
+
     def func(own, wo):
-        return counter.clean(query.evaluate(query.select(bsdfs, which[own]), wi[own], wo, mode))
+        return counter.clean(query.evaluate(*lanes(own), wo, mode))
 
     def scalar(own, wo):
         return func(own, wo).max(axis=0)
@@ -194,8 +196,10 @@ def second_moment(bsdfs, angles, mode=MODE, counter=None, lobes=None, **options)
     wi, which = _regions(bsdfs, angles)
     z_range = (-1.0, 1.0) if has_transmission(bsdfs[0]) else (0.0, 1.0)
 
+    lanes = query.per_region(bsdfs, wi, which)
+
     def func(own, wo):
-        value, pdf = query.eval_pdf(query.select(bsdfs, which[own]), wi[own], wo, mode)
+        value, pdf = query.eval_pdf(*lanes(own), wo, mode)
         f = counter.clean(value).max(axis=0)
         pdf = counter.clean(pdf)
         ok = pdf > 0

@@ -232,6 +232,25 @@ def rng(seed):
     return np.random.default_rng(np.random.SeedSequence([int(seed), 0xB2DF]))
 
 
+def per_region(bsdfs, wi, which):
+    """``lanes(own) -> (BSDF, incident directions)`` for lanes of regions ``own``
+    (numpy ints), region r being BSDF ``bsdfs[which[r]]`` at incidence ``wi[r]``.
+
+    The regions' directions and BSDF indices go to Dr.Jit once; each call sends only
+    ``own`` and gathers from them inside the query's own kernel, instead of copying
+    and converting an (M, 3) numpy array of ``wi[own]`` per call of a quadrature's
+    integrand (a few percent of a check).  The values are the same float32 numbers."""
+    wi = np.asarray(wi, np.float32).reshape(-1, 3)
+    cols = [to_jit(mi.Float, wi[:, c]) for c in range(3)]
+    index = to_jit(mi.UInt32, which)
+
+    def lanes(own):
+        o = to_jit(mi.UInt32, own)
+        w = mi.Vector3f(*(dr.gather(mi.Float, c, o) for c in cols))
+        return select(bsdfs, dr.gather(mi.UInt32, index, o)), w
+    return lanes
+
+
 def select(bsdfs, which):
     """The BSDF to query per lane: ``bsdfs[0]`` when there is one, else a vectorised
     virtual call over ``bsdfs`` (``mi.BSDFPtr``) picking ``bsdfs[which[i]]`` in

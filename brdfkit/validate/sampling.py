@@ -130,9 +130,11 @@ def _draw(bsdfs, wi, which, samples, seed, reflection_only):
 def _pdf_func(bsdfs, wi, which, reflection_only, counter):
     """``pdf(owner, wo)`` for regions ``owner``; 0 below the surface for a BSDF
     without transmission (see the module docstring); non-finite values counted."""
+    lanes = query.per_region(bsdfs, wi, which)
+
     def pdf(own, wo):
         """``wo``: (M, 3) numpy or mi.Vector3f directions."""
-        p = query.pdf(query.select(bsdfs, which[own]), wi[own], wo)
+        p = query.pdf(*lanes(own), wo)
         bad = ~np.isfinite(p)
         counter[0] += int(bad.sum())
         p = np.where(bad, 0.0, p)
