@@ -8,6 +8,7 @@ cache, reported on its own as ``compile_seconds``; ``seconds`` is the wall time
 minus that (it keeps tracing and execution, which every render pays).
 """
 
+import collections
 import hashlib
 import json
 import math
@@ -293,6 +294,30 @@ def reference_key(scene, material, res, spp, seed=0, scene_params=None):
         key["files"] = files
     blob = json.dumps(key, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+class Memo:
+    """A bounded in-process memo of renders by :func:`reference_key` (a study's
+    ``figures`` shows, and its parts in one worker share, the images its ``run``
+    measured without rendering them again); the least recently used goes first.
+
+    >>> m = Memo(2)
+    >>> [m.get(k, lambda: k * 10) for k in (1, 2, 1, 3)], sorted(m._items)
+    ([10, 20, 10, 30], [1, 3])
+    """
+
+    def __init__(self, size):
+        self.size, self._items = size, collections.OrderedDict()
+
+    def get(self, key, make):
+        """The value memoised under ``key``, else ``make()`` (remembered)."""
+        if key in self._items:
+            self._items.move_to_end(key)
+            return self._items[key]
+        value = self._items[key] = make()
+        if len(self._items) > self.size:
+            self._items.popitem(last=False)
+        return value
 
 
 def default_cache_dir():

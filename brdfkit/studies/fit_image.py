@@ -27,6 +27,7 @@ import numpy as np
 
 from .. import models
 from ..materials import Material
+from ..render import Memo
 from .fit_brdf import (_Layout, fit_model, fit_record, fitted_spec, not_converged_reason,
                        residual_curve, tint_factors)
 
@@ -39,21 +40,19 @@ TONE_OFFSET = 0.01
 #: iteration: common random numbers), apart from the converged renders' seeds.
 FIT_RENDER_SEED = 0x5EED
 
-#: In-process memo of converged renders ``{render.reference_key: image}``: a study's
-#: ``figures`` shows the images its ``run`` measured without rendering them again.
-_CONVERGED = {}
+#: In-process memo of converged renders ``{render.reference_key: (image, mask)}``: a
+#: study's ``figures`` shows the images its ``run`` measured without rendering them again.
+_CONVERGED = Memo(64)
 
 
 def _converged(scene, material, spp, res, seed):
     """(image, mask where the material is seen) of a converged render, memoised."""
     from ..render import reference_key, render
-    key = reference_key(scene, material, res, spp, seed)
-    if key not in _CONVERGED:
-        if len(_CONVERGED) >= 64:
-            _CONVERGED.clear()
+
+    def make():
         r = render(scene, material, spp=spp, res=res, seed=seed, progress=False)
-        _CONVERGED[key] = (r.image, r.mask)
-    return _CONVERGED[key]
+        return r.image, r.mask
+    return _CONVERGED.get(reference_key(scene, material, res, spp, seed), make)
 
 
 def converged_image(scene, material, spp, res, seed):

@@ -102,7 +102,7 @@ from .. import metrics, models
 from ..errors import ParameterError
 from ..materials import Material, resolve
 from ..models.base import rgb
-from ..render import MAX_SPP, RES_RANGE, render
+from ..render import MAX_SPP, RES_RANGE, Memo, render
 from ..validate import energy, query
 from . import cost
 from . import fit as _fit
@@ -301,8 +301,8 @@ def code_path(material):
 
 
 #: In-process memo of :func:`converged` records (a study's parts in one worker share a
-#: reference's renders), at most ``_SHOTS_MAX``.
-_SHOTS, _SHOTS_MAX = {}, 32
+#: reference's renders).
+_SHOTS = Memo(32)
 
 
 def converged(scene, material, spp, res, seeds):
@@ -313,11 +313,7 @@ def converged(scene, material, spp, res, seeds):
     with the material and the settings (:func:`brdfkit.render.reference_key`)."""
     from ..render import reference_key
     key = (reference_key(scene, material, res, spp, seeds[0]), seeds[1])
-    if key not in _SHOTS:
-        if len(_SHOTS) >= _SHOTS_MAX:
-            _SHOTS.clear()
-        _SHOTS[key] = _converged_halves(scene, material, spp, res, seeds)
-    return _SHOTS[key]
+    return _SHOTS.get(key, lambda: _converged_halves(scene, material, spp, res, seeds))
 
 
 def _converged_halves(scene, material, spp, res, seeds):
