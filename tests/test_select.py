@@ -209,7 +209,9 @@ def test_the_page_draws_the_matrix_and_the_cells_candidates():
     assert "Study: model selection for r&lt;1&gt;" in html and "m&lt;2&gt;" in html
     assert html.count("<details>") == 2 and "none within tolerance" in html
     assert "No candidate is within the tolerance" in html and "not timed" in html
-    assert "2 ms" in html and "same BSDF as: phong-brdf (fitted)" in html
+    # 2 ms ± 0.5 ms, to the digits its spread supports (never "2.00 ms")
+    assert "2.0 ± 0.5 ms" in html and "2.00" not in html
+    assert "same BSDF as: phong-brdf (fitted)" in html
     assert "select-cost-error.png" in html
 
 

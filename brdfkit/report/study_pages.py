@@ -43,9 +43,9 @@ def _conv_group_line(data, g):
         elif t == 0:
             when = f"{esc(ref)} is the better buy at any time{bound}"
         else:
-            when = f"{esc(ref)} is the better buy after t* = {num(t, '.3g')} s{bound}"
+            when = f"{esc(ref)} is the better buy after t* = {num(t, '.2g')} s{bound}"
         parts.append(f"<li><b>{esc(s['material'])}</b> / {esc(s['strategy'])}: floor relMSE "
-                     f"{num(b['relmse'])} ± {num(b['relmse_stderr'], '.1g')}, ΔE2000 "
+                     f"{_plusminus(b['relmse'], b['relmse_stderr'])}, ΔE2000 "
                      f"{num(b['delta_e_mean'], DE_FMT)}; {when}</li>")
     return (f"<p>Against <b>{esc(ref)}</b> (exact, {esc(g.get('exact_strategy') or '?')}):"
             f"</p><ul>{''.join(parts)}</ul>") if parts else ""
@@ -58,29 +58,28 @@ def convergence(data, out):
     for s in data["series"]:
         b = s.get("bias_floor") or {}
         sps, spread = s.get("seconds_per_spp"), s.get("seconds_per_spp_spread")
-        us = (f"{num(sps * 1e6 if sps is not None else None)} ± "
-              f"{num(spread * 1e6 if spread is not None else None, '.2g')}")
+        us = _plusminus(sps, spread, 1e6)
         tte = s.get("time_to_error")
-        tte_cell = num(tte) if tte is not None else \
+        tte_cell = _plusminus(tte, s.get("time_to_error_spread")) if tte is not None else \
             f"<span class='FAIL' title='relMSE does not fall as 1/spp'>never (slope " \
             f"{num(s.get('slope'), '.2f')})</span>"
         if s.get("reference"):
             tv = s.get("time_to_target_vs_reference")
-            tv_cell = num(tv) if tv is not None else "never (floor above target)" \
+            tv_cell = num(tv, ".2g") if tv is not None else "never (floor above target)" \
                 if b and b.get("relmse", 0) >= target else num(None)
             t, t_max = s.get("crossover_seconds"), s.get("crossover_seconds_max")
-            cross = ("–" if t is None else num(t, ".3g")) + \
+            cross = ("–" if t is None else num(t, ".2g")) + \
                 (f" (≤ {num(t_max, '.2g')})" if t_max is not None and
                  (t is None or t_max > t) else "")
-            acc = (f"<td>{esc(s['reference'])}</td><td class='num'>{num(b.get('relmse'))} ± "
-                   f"{num(b.get('relmse_stderr'), '.1g')}</td><td class='num'>"
+            acc = (f"<td>{esc(s['reference'])}</td><td class='num'>"
+                   f"{_plusminus(b.get('relmse'), b.get('relmse_stderr'))}</td><td class='num'>"
                    f"{num(b.get('delta_e_mean'), DE_FMT)}</td><td class='num'>{tv_cell}</td>"
                    f"<td class='num'>{cross}</td>")
         else:
             acc = "<td></td><td></td><td></td><td></td><td></td>"
         rows.append(f"<tr><td>{esc(s['material'])}</td><td>{esc(s['strategy'])}</td>"
                     f"<td class='num'>{num(s.get('slope'), '.2f')}</td>"
-                    f"<td class='num'>{num(s.get('noise_constant'))}</td>"
+                    f"<td class='num'>{_noise_constant(s)}</td>"
                     f"<td class='num'>{us}</td><td class='num'>{tte_cell}</td>{acc}</tr>")
     rows += [f"<tr><td>{esc(e['material'])}</td><td class='error' colspan='11'>error: "
              f"{esc(e['error'])}</td></tr>" for e in data.get("errors", [])]
@@ -271,21 +270,31 @@ def _fit_renders(data, files):
 
 
 def _duration(seconds, spread=None):
-    """Seconds as ms below 1 s, with ``± spread`` where given; a missing value as
-    "not timed"."""
+    """Seconds as ms below 1 s, to the digits its spread supports
+    (:func:`~brdfkit.studies.base.pm`); a missing value as "not timed".
+
+    >>> _duration(0.02384, 0.0031), _duration(2.5, None)
+    ('24 ± 3 ms', '2.5 s')
+    """
     if seconds is None:
         return "<span title='beyond the tolerance: not timed'>not timed</span>"
     unit, k = ("ms", 1e3) if seconds < 1 else ("s", 1.0)
-    out = f"{num(seconds * k, '.3g')} {unit}"
-    return out + (f" ± {num(spread * k, '.2g')}" if spread is not None else "")
+    return esc(pm(seconds * k, None if spread is None else spread * k, f" {unit}"))
+
+
+def _noise_constant(series):
+    """A series' noise constant c ± its standard error (``noise_constant_error`` is
+    relative)."""
+    c, rel = series.get("noise_constant"), series.get("noise_constant_error")
+    return _plusminus(c, None if c is None or rel is None else abs(c) * rel)
 
 
 def _plusminus(value, spread, scale=1.0):
-    """``value ± spread`` (times ``scale``); "–" for a value not measured."""
+    """``value ± spread`` (times ``scale``) to the digits the spread supports; "–" for
+    a value not measured."""
     if value is None:
         return "–"
-    return num(value * scale, ".3g") + (f" ± {num(spread * scale, '.2g')}"
-                                         if spread is not None else "")
+    return esc(pm(value * scale, None if spread is None else spread * scale))
 
 
 def _select_cells(data):
@@ -359,11 +368,12 @@ def select(data, out):
         faster = ""
         if fast and fast.get("model") != rec.get("model"):
             faster = (f"<br><small>fastest: {esc(fast['model'])}, "
-                      f"{num(fast.get('speedup_over_simplest'), '.2g')}× ± "
-                      f"{num(fast.get('speedup_spread'), '.1g')}</small>")
+                      f"{_plusminus(fast.get('speedup_over_simplest'), fast.get('speedup_spread'))}"
+                      f"×</small>")
         flat = "<br><small><i>albedo only</i></small>" if c.get("albedo_only") else ""
         return (f"<td><b>{esc(rec['model'])}</b>{exact}<br><small>ΔE {num(rec['error'], DE_FMT)}"
-                f" · {_duration(rec.get('seconds'))}</small>{faster}{flat}</td>")
+                f" · {_duration(rec.get('seconds'), rec.get('seconds_spread'))}</small>"
+                f"{faster}{flat}</td>")
     head = "".join(f"<th>{esc(s)}</th>" for s in scenes)
     matrix = "".join(f"<tr><th>{esc(r)}</th>{''.join(cell_html(r, s) for s in scenes)}</tr>"
                      for r in refs)

@@ -233,13 +233,13 @@ def pm(value, spread, unit=""):
 
     >>> pm(0.012345, 0.0021, " s"), pm(3.14159, None), pm(None, 1)
     ('0.012 ± 0.002 s', '3.1', '-')
-    >>> pm(1.2345, 0.096), pm(1234, 96), pm(-0.0001, 0.002)
-    ('1.2 ± 0.1', '1200 ± 100', '0.000 ± 0.002')
+    >>> pm(1.2345, 0.096), pm(1234, 96), pm(-0.0001, 0.002), pm(234.5, None)
+    ('1.2 ± 0.1', '1200 ± 100', '0.000 ± 0.002', '230')
     """
     if value is None or not math.isfinite(value):
         return "-"
     if spread is None or not math.isfinite(spread) or spread <= 0:
-        return f"{value:.2g}{unit}"
+        return f"{float(f'{value:.2g}'):g}{unit}"          # 234 -> 230, not 2.3e+02
     place = -int(math.floor(math.log10(spread)))
     if round(spread, place) >= 10.0 ** (1 - place):     # 0.096 rounds to 0.1: one digit less
         place -= 1
