@@ -31,3 +31,16 @@ def test_stability_is_summarised_per_model_with_the_points_folded_away(tmp_path)
     assert "exponent = 100" not in summary
     assert "The 3 points that are not ok" in folded
     assert folded.count("exponent = 100") == 2 and folded.count("alpha = 0.001") == 1
+
+
+def test_costs_show_the_digits_their_spread_supports_and_mark_non_finite_values():
+    """A printed cost is a claim: no more digits than its spread, NaN never hidden."""
+    assert study_pages._duration(0.02384, 0.0031) == "24 ± 3 ms"
+    assert study_pages._duration(1.234, 0.25) == "1.2 ± 0.2 s"
+    assert study_pages._plusminus(2.195e-4, 2.58e-5, 1e6) == "220 ± 30"
+    assert study_pages._noise_constant({"noise_constant": 0.36003,
+                                        "noise_constant_error": 0.0163}) == "0.360 ± 0.006"
+    for bad in (float("nan"), float("inf")):
+        assert "nonfinite" in study_pages._duration(bad, 0.001)
+        assert "nonfinite" in study_pages._plusminus(bad, 0.1)
+    assert study_pages._plusminus(None, 0.1) == "–" and "not timed" in study_pages._duration(None)

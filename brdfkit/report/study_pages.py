@@ -6,6 +6,7 @@ report folder.  The studies (:mod:`brdfkit.studies`) compute; the report owns ev
 page, so no study imports :mod:`brdfkit.report`.
 """
 
+import math
 import os
 
 from ..studies.base import pm
@@ -278,8 +279,10 @@ def _duration(seconds, spread=None):
     """
     if seconds is None:
         return "<span title='beyond the tolerance: not timed'>not timed</span>"
+    if not _finite(seconds):
+        return num(seconds)                 # NaN, inf or not a number: marked
     unit, k = ("ms", 1e3) if seconds < 1 else ("s", 1.0)
-    return esc(pm(seconds * k, None if spread is None else spread * k, f" {unit}"))
+    return esc(pm(seconds * k, spread * k if _finite(spread) else None, f" {unit}"))
 
 
 def _noise_constant(series):
@@ -294,7 +297,14 @@ def _plusminus(value, spread, scale=1.0):
     a value not measured."""
     if value is None:
         return "–"
-    return esc(pm(value * scale, None if spread is None else spread * scale))
+    if not _finite(value):
+        return num(value)                   # NaN, inf or not a number: marked
+    spread = spread * scale if _finite(spread) else None
+    return esc(pm(value * scale, spread))
+
+
+def _finite(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def _select_cells(data):
