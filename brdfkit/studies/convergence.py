@@ -81,7 +81,7 @@ from ..errors import ParameterError
 from ..materials import Material
 from ..render import MAX_SPP, PASS_SAMPLES, RES_RANGE, render
 from . import cost
-from .base import StudyConfig, check_int, check_scene, material_table
+from .base import StudyConfig, check_int, check_scene, material_table, pm
 
 #: ``{plugin: {strategy: {parameter: value}}}``: the plugins that take their own
 #: sampling strategy, from the model registry (:mod:`brdfkit.models`).
@@ -801,8 +801,10 @@ def figures(data, out, prefix="convergence"):
 
 def summary(data):
     """Lines for the terminal."""
-    def g(x, fmt=".3g"):
-        return format(x, fmt) if cost.finite_number(x) else "-"
+    def g(x, fmt=None):          # measured values to two digits (their errors: ~5-15 %)
+        if not cost.finite_number(x):
+            return "-"
+        return pm(x, None) if fmt is None else format(x, fmt)
     lines = [f"{'material':<22}{'strategy':<9}{'slope':>6}{'s/spp':>10}{'t(target)':>11}"
              f"{'reference':>16}{'floor':>9}{'ΔE':>6}{'t*':>9}"]
     for s in data["series"]:

@@ -106,7 +106,7 @@ from ..render import MAX_SPP, RES_RANGE, Memo, render
 from ..validate import energy, query
 from . import cost
 from . import fit as _fit
-from .base import StudyConfig, check_int, check_number, check_scene, require_lobe
+from .base import StudyConfig, check_int, check_number, check_scene, pm, require_lobe
 
 #: The study needs a vectorised (JIT) variant: it queries the BSDFs in Dr.Jit
 #: arrays to merge equal candidates and fit them.
@@ -692,8 +692,9 @@ def figures(data, out, prefix="select"):
     return {"cost_error": rel}
 
 
-def _seconds(v):
-    return "-" if v is None else f"{v:.3g}"
+def _seconds(row):
+    """A row's seconds to the target, to the digits its spread supports."""
+    return pm(row.get("seconds"), row.get("seconds_spread"))
 
 
 def _choice_lines(cell):
@@ -704,7 +705,7 @@ def _choice_lines(cell):
         ratio = fast.get("speedup_over_simplest")
         spread = fast.get("speedup_spread")
         out.append(f"fastest: {fast['model']}" + (
-            f" ({ratio:.2g}x the simplest's speed, ± {spread:.1g})"
+            f" ({pm(ratio, spread)}x the simplest's speed)"
             if ratio is not None and spread is not None else ""))
     if cell.get("albedo_only"):
         out.append("this scene shows only the directional albedo: the ranking says "
@@ -716,8 +717,8 @@ def summary(data):
     """Lines for the terminal: the candidates of a single cell, or the matrix."""
     lines = []
     if "candidates" in data and len(data["matrix"]) <= 1:
-        lines.append(f"{'candidate':<28}{'mean dE2000':>12}{'s to target':>13}")
-        lines += [f"{r['model'][:27]:<28}{r['error']:>12.1f}{_seconds(r['seconds']):>13}"
+        lines.append(f"{'candidate':<28}{'mean dE2000':>12}{'s to target':>18}")
+        lines += [f"{r['model'][:27]:<28}{r['error']:>12.1f}{_seconds(r):>18}"
                   + (f"  fit not usable: {r['fit']['why']}" if (r.get("fit") or {}).get("why")
                      else "") for r in data["candidates"]]
         cell = data["matrix"][0] if data["matrix"] else {}
@@ -729,7 +730,7 @@ def summary(data):
         for c in data["matrix"]:
             rec = c["recommended"]
             fast = c.get("fastest") or {}
-            what = (f"{rec['model']} ({rec['error']:.1f}, {_seconds(rec['seconds'])} s)"
+            what = (f"{rec['model']} ({rec['error']:.1f}, {_seconds(rec)} s)"
                     if rec else "none within the tolerance")
             if rec and fast and fast.get("model") != rec["model"]:
                 what += f"; fastest {fast['model']}"
