@@ -693,8 +693,12 @@ def figures(data, out, prefix="select"):
 
 
 def _seconds(row):
-    """A row's seconds to the target, to the digits its spread supports."""
-    return pm(row.get("seconds"), row.get("seconds_spread"))
+    """A row's seconds to the target, to the digits its spread supports ("-" when not
+    timed; a NaN or inf shown as such)."""
+    v = row.get("seconds")
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)
+    return pm(v, row.get("seconds_spread"))
 
 
 def _choice_lines(cell):
