@@ -348,9 +348,8 @@ def test_xml_texture_paths_are_relative_to_the_xml_file(tmp_path, monkeypatch):
     import numpy as np
     d = tmp_path / "mat"
     d.mkdir()
-    from brdfkit.threads import exr_safe
-    with exr_safe():
-        mi.Bitmap(np.full((2, 2, 3), 0.5, np.float32)).write(str(d / "tex.exr"))
+    from brdfkit.render import write_exr
+    write_exr(str(d / "tex.exr"), np.full((2, 2, 3), 0.5, np.float32))
     (d / "textured.xml").write_text(
         '<bsdf type="diffuse"><texture type="bitmap" name="reflectance">'
         '<string name="filename" value="tex.exr"/></texture></bsdf>')

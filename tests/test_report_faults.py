@@ -774,12 +774,10 @@ def test_a_bad_job_timeout_is_refused_naming_it(tmp_path, bad, capsys):
 # -- caches see every file a job reads -------------------------------------------------------
 
 def _texture(path, value):
-    import mitsuba as mi
     import numpy as np
 
-    from brdfkit.threads import exr_safe
-    with exr_safe():
-        mi.Bitmap(np.full((4, 4, 3), value, dtype=np.float32)).write(str(path))
+    from brdfkit.render import write_exr
+    write_exr(str(path), np.full((4, 4, 3), value, dtype=np.float32))
 
 
 def test_a_rewritten_texture_or_plugin_module_changes_the_jobs_that_read_it(tmp_path,

@@ -131,7 +131,9 @@ def test_region_lanes_query_each_lane_s_own_bsdf_and_incidence(llvm_rgb):
     gen = np.random.default_rng(3)
     own = gen.integers(0, len(wi), 5000)
     wo = query.spherical(np.arccos(gen.random(len(own))), 2 * np.pi * gen.random(len(own)))
-    got = query.evaluate(*query.per_region(bsdfs, wi, which)(own), wo)
+    lanes = query.per_region(bsdfs, wi, which)
+    got = query.evaluate(*lanes(own), wo)
+    assert np.array_equal(query.evaluate(*lanes(mi.UInt32(own.astype(np.uint32))), wo), got)
     want = np.zeros_like(got)
     for r in range(len(wi)):
         lane = own == r

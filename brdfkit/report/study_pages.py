@@ -6,10 +6,10 @@ report folder.  The studies (:mod:`brdfkit.studies`) compute; the report owns ev
 page, so no study imports :mod:`brdfkit.report`.
 """
 
-import math
 import os
 
 from ..studies.base import pm
+from ..studies.cost import finite_number
 from ..studies.fit import fitted_params, reference_alpha
 from ..studies.measured import fastest_notes
 from .markup import DE_FMT, esc, figures_html, num
@@ -279,10 +279,10 @@ def _duration(seconds, spread=None):
     """
     if seconds is None:
         return "<span title='beyond the tolerance: not timed'>not timed</span>"
-    if not _finite(seconds):
+    if not finite_number(seconds):
         return num(seconds)                 # NaN, inf or not a number: marked
     unit, k = ("ms", 1e3) if seconds < 1 else ("s", 1.0)
-    return esc(pm(seconds * k, spread * k if _finite(spread) else None, f" {unit}"))
+    return esc(pm(seconds * k, spread * k if finite_number(spread) else None, f" {unit}"))
 
 
 def _noise_constant(series):
@@ -297,14 +297,11 @@ def _plusminus(value, spread, scale=1.0):
     a value not measured."""
     if value is None:
         return "–"
-    if not _finite(value):
+    if not finite_number(value):
         return num(value)                   # NaN, inf or not a number: marked
-    spread = spread * scale if _finite(spread) else None
+    spread = spread * scale if finite_number(spread) else None
     return esc(pm(value * scale, spread))
 
-
-def _finite(x):
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def _select_cells(data):

@@ -234,7 +234,8 @@ def rng(seed):
 
 def per_region(bsdfs, wi, which):
     """``lanes(own) -> (BSDF, incident directions)`` for lanes of regions ``own``
-    (numpy ints), region r being BSDF ``bsdfs[which[r]]`` at incidence ``wi[r]``.
+    (numpy ints or mi.UInt32), region r being BSDF ``bsdfs[which[r]]`` at incidence
+    ``wi[r]``.
 
     The regions' directions and BSDF indices go to Dr.Jit once; each call sends only
     ``own`` and gathers from them inside the query's own kernel, instead of copying
@@ -245,7 +246,7 @@ def per_region(bsdfs, wi, which):
     index = to_jit(mi.UInt32, which)
 
     def lanes(own):
-        o = to_jit(mi.UInt32, own)
+        o = own if isinstance(own, mi.UInt32) else to_jit(mi.UInt32, own)
         w = mi.Vector3f(*(dr.gather(mi.Float, c, o) for c in cols))
         return select(bsdfs, dr.gather(mi.UInt32, index, o)), w
     return lanes

@@ -81,9 +81,7 @@ def _lanes(bsdfs, wi, which, count):
     to query) as Dr.Jit values."""
     idx = dr.arange(mi.UInt32, len(wi) * count)
     region = idx // count
-    w = mi.Vector3f(*[dr.gather(mi.Float, query.to_jit(mi.Float, wi[:, c]), region)
-                      for c in range(3)])
-    b = query.select(bsdfs, dr.gather(mi.UInt32, query.to_jit(mi.UInt32, which), region))
+    b, w = query.per_region(bsdfs, wi, which)(region)
     return idx, region, w, b
 
 
