@@ -262,7 +262,8 @@ def _study_settings(args):
                 "strategies": tuple(args.strategies) if args.strategies else None,
                 "res": args.res, "reference_spp": args.reference_spp,
                 "target": args.target, "repeats": args.repeats,
-                "references": _reference_pairs(args.references)}
+                "references": _reference_pairs(args.references),
+                **_given(min_seconds=args.min_seconds)}
     if args.study == "stability":
         from .variant import working_variants
         return {"variants": tuple(args.variants or [v for v in working_variants()
@@ -277,20 +278,25 @@ def _study_settings(args):
     if args.study == "measured":
         from .studies.measured import measured_materials
         scene = tuple(args.scene) if args.scene else None
-        given = {"target": args.target, "repeats": args.repeats}   # None: the default
         return {"references": measured_materials(args.references),
                 "models": tuple(args.model or ()), "metric": args.metric,
                 "max_theta": args.max_theta, "scene": scene, "res": args.res,
                 "reference_spp": args.reference_spp, "tolerance": args.tolerance,
-                **{k: v for k, v in given.items() if v is not None}}
+                **_given(target=args.target, repeats=args.repeats,
+                         min_seconds=args.min_seconds)}
     from .studies.base import check_scene
     for scene in args.scene:            # a bad --scene fails here, before any work
         check_scene(lambda field: "--scene", "scene", scene)
-    given = {"target": args.target, "res": args.res, "reference_spp": args.reference_spp,
-             "repeats": args.repeats}          # None: the Config's default
     return {"scenes": tuple(args.scene),
             "references": tuple(resolve(m) for m in args.references),
-            "tolerance": args.tolerance, **{k: v for k, v in given.items() if v is not None}}
+            "tolerance": args.tolerance,
+            **_given(target=args.target, res=args.res, reference_spp=args.reference_spp,
+                     repeats=args.repeats, min_seconds=args.min_seconds)}
+
+
+def _given(**options):
+    """The options given on the command line (None: left to the Config's default)."""
+    return {k: v for k, v in options.items() if v is not None}
 
 
 def _reference_pairs(pairs):
@@ -354,6 +360,12 @@ def _nonneg_float(name):
             raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {v}")
         return v
     return parse
+
+
+def _add_min_seconds(q):
+    q.add_argument("--min-seconds", type=_nonneg_float("--min-seconds"),
+                   help="the least duration of each timed render (default 0.25 s; longer "
+                        "is steadier on a loaded machine)")
 
 
 def _probability(text):
@@ -464,7 +476,8 @@ def build_parser():
                    help="an exact reference of a material, for its bias floor and the "
                         "crossover time (repeatable)")
     q.add_argument("--repeats", type=_positive_int("--repeats", 2, 64), default=3,
-                   help="timed renders (of >= 0.25 s) per series (default 3)")
+                   help="timed renders per series (default 3)")
+    _add_min_seconds(q)
     q.add_argument("materials", nargs="+", metavar="MATERIAL")
     q = studies.add_parser("stability", parents=[common],
                            help="where models and strategies fail, over parameters and angles")
@@ -505,6 +518,7 @@ def build_parser():
                    help="spp of the converged renders (default 256)")
     q.add_argument("--repeats", type=_positive_int("--repeats", 1),
                    help="timed renders per code path and scene (default 2)")
+    _add_min_seconds(q)
     q.add_argument("references", nargs="+", metavar="REFERENCE")
     q = studies.add_parser("measured", parents=[common],
                            help="every model fitted to measured materials (MERL files or "
@@ -525,6 +539,7 @@ def build_parser():
                    help="relMSE noise target of the cost (default 1e-3)")
     q.add_argument("--repeats", type=_positive_int("--repeats", 1),
                    help="timed renders per code path and scene (default 2)")
+    _add_min_seconds(q)
     q.add_argument("references", nargs="+", metavar="FOLDER|FILE|MATERIAL")
     for q in (p,):
         q.set_defaults(func=cmd_study)

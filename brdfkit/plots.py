@@ -28,15 +28,100 @@ PNG_LEVEL = 1
 
 
 def save(fig, path, dpi=110):
-    """Save ``fig`` to ``path`` atomically and close it."""
+    """Save ``fig`` to ``path`` atomically and close it, cropped to what it draws with
+    matplotlib's padding (``bbox_inches="tight"``; a PNG in one draw, :func:`_png_cropped`)."""
     fmt = str(path).rsplit(".", 1)[-1]
-    extra = {"pil_kwargs": {"compress_level": PNG_LEVEL}} if fmt.lower() == "png" else {}
     try:
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format=fmt, **extra)
+            if fmt.lower() != "png" or not _png_cropped(fig, tmp, dpi):
+                extra = {"pil_kwargs": {"compress_level": PNG_LEVEL}} \
+                    if fmt.lower() == "png" else {}
+                fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format=fmt, **extra)
     finally:
         plt.close(fig)
     return path
+
+
+#: Inches drawn around a figure's canvas on each side by :func:`_png_cropped`: room for
+#: what reaches beyond the canvas (legends below the axes, titles above them).
+CROP_MARGIN = 1.0
+
+
+def _png_cropped(fig, path, dpi):
+    """Write ``fig`` as a PNG cropped to its ink plus matplotlib's ``savefig.pad_inches``,
+    from one draw; False (nothing written) where that cannot stand for
+    ``bbox_inches="tight"``: a layout engine (which takes a draw of its own), a figure
+    legend (placed on the box drawn, not on the canvas), an axes, legend or text (tick
+    labels aside: they stay by their axes) beyond the margin, ink reaching the margin's
+    edge, or no ink.
+
+    ``bbox_inches="tight"`` draws a figure twice: once (drawing disabled) to measure
+    every artist's extent, then for real on a canvas of that box.  Here the figure is
+    drawn once on its canvas widened by the margin on every side (a whole number of
+    pixels, so that it is rasterised on the grid of a plain ``savefig``), and the pixels
+    that differ from the figure's face colour give the box.  The picture is the same;
+    the box can be tighter where an artist's extent is blank (the lower half of a
+    half-polar plot's circle).  The default report's page (64 figures) was written in
+    8.2-9.7 s against 12.0-13.3 s with ``bbox_inches="tight"`` (serially, four
+    alternations on the standard machine)."""
+    import io
+
+    from matplotlib.colors import to_rgba
+    from matplotlib.transforms import Bbox
+    from PIL import Image
+    w, h = fig.get_size_inches()
+    m = math.ceil(CROP_MARGIN * dpi) / dpi
+    if not _within(fig, m):
+        return False
+    buf = io.BytesIO()
+    fig.savefig(buf, format="rgba", dpi=dpi, bbox_inches=Bbox.from_extents(-m, -m, w + m, h + m))
+    raw = buf.getvalue()
+    x, y = (w + 2 * m) * dpi, (h + 2 * m) * dpi      # the canvas, truncated or rounded
+    shape = next(((b, a) for a in (int(x), round(x)) for b in (int(y), round(y))
+                  if 4 * a * b == len(raw)), None)
+    if shape is None:
+        return False
+    rgba = np.frombuffer(raw, np.uint8).reshape(*shape, 4)
+    face = np.round(np.array(to_rgba(fig.get_facecolor())) * 255).astype(np.uint8)
+    ink = np.any(rgba != face, axis=2)
+    rows, cols = np.flatnonzero(ink.any(axis=1)), np.flatnonzero(ink.any(axis=0))
+    if not len(rows) or min(rows[0], cols[0]) < 1 or rows[-1] >= shape[0] - 1 or \
+            cols[-1] >= shape[1] - 1:
+        return False
+    pad = plt.rcParams["savefig.pad_inches"]
+    pad = round((pad if isinstance(pad, (int, float)) else 0.1) * dpi)
+    crop = rgba[max(rows[0] - pad, 0):rows[-1] + pad + 1,
+                max(cols[0] - pad, 0):cols[-1] + pad + 1]
+    Image.fromarray(crop, "RGBA").save(path, format="PNG", compress_level=PNG_LEVEL,
+                                       dpi=(dpi, dpi))
+    return True
+
+
+def _within(fig, margin):
+    """Whether ``fig`` has no layout engine, figure legend or subfigure, and every axes, legend and
+    text of it but tick labels lies within ``margin`` inches of its canvas (about 5 ms
+    for one of the report's figures)."""
+    from matplotlib.axes import Axes
+    from matplotlib.axis import Tick
+    from matplotlib.legend import Legend
+    from matplotlib.text import Text
+    if fig.legends or fig.subfigs or fig.get_layout_engine() is not None:
+        return False
+    renderer, d = fig.canvas.get_renderer(), fig.dpi
+    w, h = fig.get_size_inches()
+
+    def boxes(artist):
+        for child in artist.get_children():
+            if isinstance(child, Tick) or not child.get_visible():
+                continue
+            if isinstance(child, Axes):
+                yield child.bbox
+            elif isinstance(child, (Text, Legend)):
+                yield child.get_window_extent(renderer)
+            if not isinstance(child, Legend):
+                yield from boxes(child)
+    return all(b.x0 >= -margin * d and b.y0 >= -margin * d and b.x1 <= (w + margin) * d
+               and b.y1 <= (h + margin) * d for b in boxes(fig))
 
 
 def floats(values):

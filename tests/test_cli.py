@@ -179,3 +179,16 @@ def test_a_delta_only_reference_is_exit_2_saying_it_has_no_lobe(argv, capsys):
     assert main([*argv, '{"type": "conductor"}']) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "only delta components" in err[0] and "references" in err[0]
+
+
+@pytest.mark.parametrize("argv", [
+    ["study", "convergence", "--scene", "point", "lambert"],
+    ["study", "select", "--scene", "point", "--tolerance", "2", "lambert"],
+    ["study", "measured", "lambert"],
+])
+def test_min_seconds_reaches_each_study_that_times_renders(argv):
+    """``--min-seconds`` sets the Config's field; left out, the Config keeps its default."""
+    from brdfkit.cli import _study_settings, build_parser
+    assert _study_settings(build_parser().parse_args(argv + ["--min-seconds", "0.5"])
+                           )["min_seconds"] == 0.5
+    assert "min_seconds" not in _study_settings(build_parser().parse_args(argv))

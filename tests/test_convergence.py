@@ -4,6 +4,7 @@ fronts, its CLI and JSON, and the cost model's algebra (brdfkit.studies.cost).""
 import json
 import math
 import os
+import statistics
 
 import pytest
 
@@ -28,7 +29,7 @@ def named(spec, name):
 def conv():
     """One run: Lambert against Oren-Nayar sigma 0.6, a sharp Phong against a copy of
     itself (an unbiased 'reference'), and a sharper Phong's lobe and cosine sampling,
-    in studio (a constant ambient term and a point light)."""
+    in studio (a constant ambient term and a point light); timed renders of 0.1 s."""
     import brdfkit
     brdfkit.set_variant("llvm_ad_rgb")
     lam, sharp, sharper = resolve("lambert"), named(SHARP, "sharp"), named(SHARPER, "sharper")
@@ -37,7 +38,7 @@ def conv():
         strategies={"lambert": ("lobe", "uniform", "mis", "bsdf"),
                     "sharp": ("lobe", "uniform", "mis"), "sharper": ("lobe", "cosine")},
         references={"lambert": resolve("orennayar-0.6"), "sharp": named(SHARP, "sharp-copy")},
-        res=32, reference_spp=2048))
+        res=32, reference_spp=2048, min_seconds=0.1))
 
 
 def by(conv):
@@ -85,11 +86,12 @@ def test_lobe_sampling_of_phong_at_n_1e4_reaches_the_target_far_sooner_than_cosi
 
 
 def test_timings_are_of_renders_long_enough_to_resolve(conv):
+    assert conv["min_seconds"] == 0.1
     for s in conv["series"]:
         if s["timing"] is None:
             continue
         assert s["timing"]["repeats"] == 3 and len(s["timing"]["seconds"]) == 3
-        assert sorted(s["timing"]["seconds"])[1] >= cost.MIN_SECONDS
+        assert sorted(s["timing"]["seconds"])[1] >= conv["min_seconds"]
         assert 0 <= s["seconds_per_spp_spread"] < s["seconds_per_spp"]
 
 
@@ -188,6 +190,8 @@ def test_cost_model_algebra():
     ({"target": 0.0}, "--target"),
     ({"target": 1.5}, "--target"),
     ({"repeats": 1}, "--repeats"),
+    ({"min_seconds": 0}, "--min-seconds"),
+    ({"min_seconds": float("nan")}, "--min-seconds"),
     ({"references": {"nope": resolve("ggx-0.1")}}, "--references.nope"),
     ({"references": {"lambert": named("ggx-0.1", "lambert-x")}, "strategies": {"ggx": ("mis",)}},
      "--strategies.ggx"),
@@ -222,12 +226,15 @@ def test_cli_convergence_with_a_reference_writes_the_cost_and_bias(tmp_path, cap
     j = tmp_path / "c.json"
     code = main(["study", "convergence", "--scene", "furnace", "--res", "16",
                  "--reference-spp", "256", "--target", "0.01", "--repeats", "2",
-                 "--reference", "lambert=orennayar-0.6", "--out", str(tmp_path / "c"),
-                 "--json", str(j), "lambert"])
+                 "--min-seconds", "0.05", "--reference", "lambert=orennayar-0.6",
+                 "--out", str(tmp_path / "c"), "--json", str(j), "lambert"])
     out = capsys.readouterr().out
     assert code == 0, out
     d = json.loads(j.read_text())
-    assert d["target"] == 0.01 and d["repeats"] == 2
+    assert d["target"] == 0.01 and d["repeats"] == 2 and d["min_seconds"] == 0.05
+    # each timing's median render (what seconds per spp is taken from) lasted that long
+    assert all(statistics.median(x["timing"]["seconds"]) >= 0.05
+               for x in d["series"] if x["timing"])
     s = d["series"][0]
     assert set(s) >= {"material", "strategy", "spp", "seconds", "relmse", "seconds_per_spp",
                       "seconds_per_spp_spread", "noise_constant", "time_to_error", "target",
@@ -245,6 +252,8 @@ def test_cli_convergence_with_a_reference_writes_the_cost_and_bias(tmp_path, cap
     (["--reference", "lambert=no-such-thing"], "--reference lambert"),
     (["--target", "0"], "--target"),
     (["--repeats", "1"], "--repeats"),
+    (["--min-seconds", "0"], "--min-seconds must be a finite number > 0"),
+    (["--min-seconds", "inf"], "--min-seconds"),
 ])
 def test_cli_convergence_bad_input_exits_2(args, needle, capsys):
     code = main(["study", "convergence", "--scene", "furnace", *args, "lambert"])

@@ -175,7 +175,7 @@ def test_study_convergence_accepts_every_form(files, tmp_path, capsys):
     typed = [t for t, _ in forms(files)]
     code, out, err = run(["study", "convergence", "--scene", "studio", "--res", "8",
                           "--reference-spp", "16", "--strategies", "mis", "--repeats", "2",
-                          *imports(files),
+                          "--min-seconds", "0.01", *imports(files),
                           "--out", str(tmp_path / "fig"), "--json", str(path), *typed], capsys)
     assert code == 0, out + err
     series = json.loads(path.read_text())["series"]

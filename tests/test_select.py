@@ -38,7 +38,8 @@ def test_lambert_for_a_diffuse_reference_in_every_scene():
     from brdfkit.scenes import available
     scenes = tuple(s for s in ("point", "furnace", "studio") if s in available())
     d = select.run(select.Config(references=(resolve("diffuse"),), scenes=scenes,
-                                 tolerance=2.0, res=24, reference_spp=128, presets=False))
+                                 tolerance=2.0, res=24, reference_spp=128, presets=False,
+                                 min_seconds=0.05))
     assert [c["scene"] for c in d["matrix"]] == list(scenes) and not d["errors"]
     for cell in d["matrix"]:
         assert cell["recommended"]["model"] == "lambert", (cell["scene"], cell["candidates"])

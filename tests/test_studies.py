@@ -102,7 +102,7 @@ def test_cli_study_json_shapes(tmp_path, capsys):
     j = tmp_path / "c.json"
     code, _ = run_cli(["study", "convergence", "--scene", "studio", "--res", "16",
                        "--reference-spp", "256", "--strategies", "lobe", "uniform",
-                       "--out", str(tmp_path / "c"), "--json", str(j), "phong-normalized"],
+                       "--min-seconds", "0.05", "--out", str(tmp_path / "c"), "--json", str(j), "phong-normalized"],
                       capsys)
     assert code == 0
     s = json.loads(j.read_text())["series"][0]

@@ -76,7 +76,8 @@ tuples; a material as in ``materials``: a string or a ``{name, bsdf}`` table):
   diffuse) where the registry gives the plugin strategies, ``["mis"]`` otherwise),
   ``references`` (a table ``{material name = exact reference}``: the bias floors and
   crossovers), ``spp`` ([8, 16, 32, 64, 128]), ``res`` (64), ``reference_spp`` (4096),
-  ``target`` (1e-3, relMSE), ``repeats`` (3 timed renders), ``seed``;
+  ``target`` (1e-3, relMSE), ``repeats`` (3 timed renders), ``min_seconds`` (0.25,
+  each timed render's least duration), ``seed``;
 * ``stability``: ``models`` (every one of ``stability.MODELS``), ``exponents``,
   ``roughness``, ``angles``, ``variants`` (["llvm_ad_rgb"]), ``plugin_variants``
   (["llvm_ad_spectral"]: brdfkit's own plugins on a 4 x 4 sub-grid), ``samples``,

@@ -14,10 +14,11 @@ Strategies (names as printed and in JSON):
 **Converged image.**  Each material is rendered with its own sampling (``lobe`` for
 the plugins, ``mis`` otherwise) in ``repeats`` independent parts of at least
 ``reference_spp / repeats`` spp each, more where a one-pass warm-up render says a
-part would take under 0.35 s (rounded up to whole passes, :func:`.cost.round_spp`;
-``converged_spp`` in the series), part k of every material before part k + 1; the
-converged image is their mean, and its own noise v (the variance of that mean, per
-pixel) is the parts' sample variance / ``repeats``.
+part would take under 1.4 x ``min_seconds`` (0.35 s at the default; rounded up to
+whole passes, :func:`.cost.round_spp`; ``converged_spp`` in the series), part k of
+every material before part k + 1; the converged image is their mean, and its own
+noise v (the variance of that mean, per pixel) is the parts' sample variance /
+``repeats``.
 
 **Noise and cost.**  Each strategy is rendered at every ``spp``; its relMSE against
 the material's converged image M has expectation c/s + mean(v / (M^2 + eps)), so the
@@ -25,17 +26,18 @@ reported ``relmse`` is the measured one less that measured term, and an unbiased
 strategy shows ``slope`` -1 (the least-squares slope of log relMSE against log spp).
 ``noise_constant`` c is the geometric mean of relMSE x spp (:func:`.cost.noise_constant`;
 ``noise_constant_error`` its relative standard error).  ``seconds_per_spp`` is the
-median of ``repeats`` renders of at least 0.25 s each, ``seconds_per_spp_spread``
-half their range (Mitsuba's render time, compilation excluded): the parts of the
-converged image where each took 0.25 s, else renders timed in rounds across all
-series (:func:`.cost.seconds_per_spp_many`: a change of the machine's load falls on
-all of them alike).  **Time to error** = c / ``target`` x seconds per spp: the
-seconds to reach relMSE ``target`` at that noise (``time_to_error_spread`` from the
-timing's spread).  A strategy whose relMSE does not fall as 1/spp (slope above
--0.5: biased against the converged image, as BSDF-only sampling under a point
-light, which it can never hit) gets no time to error and is not timed.
-``efficiency`` is 1/(c x seconds per spp), relMSE^-1 s^-1.  The few-millisecond
-render times of the spp points stay in ``seconds`` but are not used.
+median of ``repeats`` renders of at least ``min_seconds`` (0.25 s) each,
+``seconds_per_spp_spread`` half their range (Mitsuba's render time, compilation
+excluded): the parts of the converged image where each took that long, else renders
+timed in rounds across all series (:func:`.cost.seconds_per_spp_many`: a change of
+the machine's load falls on all of them alike).  **Time to error** = c / ``target``
+x seconds per spp: the seconds to reach relMSE ``target`` at that noise
+(``time_to_error_spread`` from the timing's spread).  A strategy whose relMSE does
+not fall as 1/spp (slope above -0.5: biased against the converged image, as
+BSDF-only sampling under a point light, which it can never hit) gets no time to
+error and is not timed.  ``efficiency`` is 1/(c x seconds per spp), relMSE^-1 s^-1.
+The few-millisecond render times of the spp points stay in ``seconds`` but are not
+used.
 
 **Bias.**  A material may have an exact reference (``references``: material name
 -> Material; a reference not among ``materials`` is measured with its own
@@ -81,7 +83,7 @@ from ..errors import ParameterError
 from ..materials import Material
 from ..render import MAX_SPP, PASS_SAMPLES, RES_RANGE, render
 from . import cost
-from .base import StudyConfig, check_int, check_scene, material_table, pm
+from .base import StudyConfig, check_int, check_number, check_scene, material_table, pm
 from ..threads import flushing_denormals
 
 #: ``{plugin: {strategy: {parameter: value}}}``: the plugins that take their own
@@ -94,9 +96,10 @@ ALL = ("lobe", "cosine", "uniform", "emitter", "bsdf", "mis")
 DEFAULT_SPP = (4, 8, 16, 32, 64, 128)
 #: The registry's lobe kinds for which the report also measures uniform sampling.
 SHARP_LOBES = ("mirror-lobe", "half-vector", "microfacet")
-#: Seconds a part of a converged image is sized for (from a warm-up render), so that
-#: the parts take at least cost.MIN_SECONDS and time the material's own strategy.
-PART_SECONDS = 0.35
+#: A part of a converged image is sized (from a warm-up render) for this many times
+#: ``min_seconds``, so that the parts take at least that long and time the material's
+#: own strategy (0.35 s at the default 0.25 s).
+PART_FACTOR = 1.4
 #: A series converges as 1/spp when its fitted slope is below this.
 SLOPE_LIMIT = -0.5
 #: A bias floor is resolved when it exceeds this many standard errors.
@@ -206,7 +209,8 @@ class Config(StudyConfig):
     ``references``: ``{material name: exact reference Material}`` (a reference that is
     not one of ``materials`` is measured with its own sampling; a material named as its
     own reference has none).  ``target``: the relMSE of the time to error.
-    ``repeats``: timed renders per series (and parts of each converged image)."""
+    ``repeats``: timed renders per series (and parts of each converged image), each of
+    at least ``min_seconds``."""
     NAME = "convergence"
     scene: str = "studio"
     materials: Tuple[Material, ...] = ()
@@ -217,6 +221,7 @@ class Config(StudyConfig):
     target: float = cost.DEFAULT_TARGET
     references: Dict[str, Material] = dataclasses.field(default_factory=dict)
     repeats: int = 3
+    min_seconds: float = cost.MIN_SECONDS
     seed: int = 0
 
     def wanted(self, material):
@@ -315,6 +320,8 @@ class Config(StudyConfig):
                 not 0 < self.target < 1:
             raise ParameterError(p("target"), self.target, "a relMSE in (0, 1)")
         check_int(p, "repeats", self.repeats, 2, 64)
+        check_number(p, "min_seconds", self.min_seconds,
+                     allowed="a finite number of seconds > 0")
         check_int(p, "seed", self.seed, 0)
 
 
@@ -357,7 +364,8 @@ def _converged(c, measured, failed):
             failed[m.name] = exc
             continue
         per = max(r.seconds, 1e-6) / one_pass
-        part[m.name] = max(base, cost.round_spp(math.ceil(PART_SECONDS / per), c.res))
+        wanted = math.ceil(PART_FACTOR * c.min_seconds / per)
+        part[m.name] = max(base, cost.round_spp(wanted, c.res))
     for k in range(c.repeats):
         for i, m in enumerate(measured):
             if m.name in failed:
@@ -422,7 +430,7 @@ def run(config):
         if m.name in conv and m.name not in failed:
             series += guard(m, _series, c, m, i, conv)
     jobs = [s.pop("_timing_job") for s in series if "_timing_job" in s]
-    timings = cost.seconds_per_spp_many(jobs, repeats=c.repeats)
+    timings = cost.seconds_per_spp_many(jobs, min_seconds=c.min_seconds, repeats=c.repeats)
     for job, t in zip(jobs, timings):
         if isinstance(t, BaseException):
             failed.setdefault(job["material_name"], t)
@@ -436,7 +444,7 @@ def run(config):
                "traceback": "".join(traceback.format_exception(exc))}
               for name, exc in failed.items()]
     return {"scene": str(c.scene), "res": c.res, "reference_spp": c.reference_spp,
-            "target": c.target, "repeats": c.repeats, "min_seconds": cost.MIN_SECONDS,
+            "target": c.target, "repeats": c.repeats, "min_seconds": c.min_seconds,
             "series": series, "groups": groups, "pareto": pareto_fronts(series, groups),
             "errors": errors}
 
@@ -480,7 +488,7 @@ def _series(c, m, index, conv):
         if not slope(rows["spp"], rows["relmse"]) < SLOPE_LIMIT:
             rec["_timing"] = None               # never reaches a target: not timed
         elif strategy == own["strategy"] and \
-                min(own["timing"]["seconds"]) >= cost.MIN_SECONDS:
+                min(own["timing"]["seconds"]) >= c.min_seconds:
             rec["_timing"] = own["timing"]      # the converged image's parts were long enough
         else:
             rec["_timing_job"] = {"scene": c.scene, "material": mat, "res": c.res,
