@@ -98,9 +98,9 @@ def _png_cropped(fig, path, dpi):
 
 
 def _within(fig, margin):
-    """Whether ``fig`` has no layout engine, figure legend or subfigure, and every axes, legend and
-    text of it but tick labels lies within ``margin`` inches of its canvas (about 5 ms
-    for one of the report's figures)."""
+    """Whether ``fig`` has no layout engine, figure legend or subfigure, and every axes,
+    legend and text of it but tick labels lies within ``margin`` inches of its canvas
+    (about 6 ms for one of the report's figures, measured)."""
     from matplotlib.axes import Axes
     from matplotlib.axis import Tick
     from matplotlib.legend import Legend
