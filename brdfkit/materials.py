@@ -108,6 +108,14 @@ class Material:
         return f"Material({self.name!r}, {self.spec!r})"
 
 
+def _variant_or_current(variant):
+    """``variant``, or (None) the current one, else the default."""
+    if variant is None:
+        import mitsuba as mi
+        variant = mi.variant() or DEFAULT_VARIANT
+    return variant
+
+
 def for_variant(spec, variant=None):
     """The spec as the variant ``variant`` (default: the current one, else an RGB
     one) loads it: :data:`RGB_VARIANTS_KEY` applied in RGB variants, dropped in
@@ -119,9 +127,7 @@ def for_variant(spec, variant=None):
     """
     if not isinstance(spec, dict) or RGB_VARIANTS_KEY not in spec:
         return spec
-    if variant is None:
-        import mitsuba as mi
-        variant = mi.variant() or DEFAULT_VARIANT
+    variant = _variant_or_current(variant)
     out = {k: v for k, v in spec.items() if k != RGB_VARIANTS_KEY}
     if "spectral" not in variant:
         for key, value in spec[RGB_VARIANTS_KEY].items():
@@ -153,9 +159,7 @@ def rgb_colours(spec, variant=None):
     """
     if not isinstance(spec, dict) or is_xml_spec(spec):
         return spec
-    if variant is None:
-        import mitsuba as mi
-        variant = mi.variant() or DEFAULT_VARIANT
+    variant = _variant_or_current(variant)
     if "_rgb" not in variant:
         return spec
     model = _models.model_of(spec)

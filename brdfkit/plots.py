@@ -31,11 +31,11 @@ def save(fig, path, dpi=110):
     """Save ``fig`` to ``path`` atomically and close it, cropped to what it draws with
     matplotlib's padding (``bbox_inches="tight"``; a PNG in one draw, :func:`_png_cropped`)."""
     fmt = str(path).rsplit(".", 1)[-1]
+    png = fmt.lower() == "png"
     try:
         with atomic_path(path) as tmp:
-            if fmt.lower() != "png" or not _png_cropped(fig, tmp, dpi):
-                extra = {"pil_kwargs": {"compress_level": PNG_LEVEL}} \
-                    if fmt.lower() == "png" else {}
+            if not (png and _png_cropped(fig, tmp, dpi)):
+                extra = {"pil_kwargs": {"compress_level": PNG_LEVEL}} if png else {}
                 fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format=fmt, **extra)
     finally:
         plt.close(fig)
