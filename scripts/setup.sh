@@ -29,6 +29,12 @@ fi
 # The filter hides only setuptools' informational note that every meta-path-finder
 # editable install prints (the scenes/ folder maps to brdfkit.data.scenes).
 PYTHONWARNINGS="ignore:Editable installation" .venv/bin/python -m pip install -q -e '.[test]'
+# Byte-compiled as pip compiles an installed package: an editable install leaves our
+# sources uncompiled, and where PYTHONDONTWRITEBYTECODE is set (the standard machine
+# image sets it) every process, each report worker included, would compile them
+# again (about 0.3 s of CPU a process, docs/performance.md). A source changed later
+# is compiled in memory, as before; its stale .pyc is never used.
+.venv/bin/python -m compileall -q brdfkit mitsuba_plugins >/dev/null
 
 # 2. A libLLVM that passes the probe (installs libllvm19 when none does).
 bash scripts/libllvm.sh .venv/bin/python
