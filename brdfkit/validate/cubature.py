@@ -133,10 +133,17 @@ def integrate(func, boxes, owner, regions, tol_abs=1e-7, tol_rel=1e-5, force=Non
     val, err, axis = _rule(func, boxes, owner)
     forced, forced_axis = force(boxes, owner)       # a box's own property: computed once
     evaluations = len(boxes) * len(_POINTS)
+    # A region within its tolerance that holds no box to be split on demand never changes
+    # again: its boxes leave the working arrays and its sums are kept (over the same boxes
+    # in the same order: the same numbers), so that a round costs what the regions still
+    # being refined need, not what every box does.
+    done_val = np.zeros((len(val), regions))
+    done_err = np.zeros((len(val), regions))
+    done_boxes = 0
     rounds = 0
     for rounds in range(1, max_rounds + 1):
-        total = np.stack([np.bincount(owner, v, regions) for v in val])
-        total_err = np.stack([np.bincount(owner, e, regions) for e in err])
+        total = np.stack([np.bincount(owner, v, regions) for v in val]) + done_val
+        total_err = np.stack([np.bincount(owner, e, regions) for e in err]) + done_err
         region_err = total_err.max(axis=0)
         tol = _tolerance(np.abs(total).max(axis=0), tol_abs, tol_rel, tol_sqrt)
         active = region_err > tol
@@ -144,14 +151,18 @@ def integrate(func, boxes, owner, regions, tol_abs=1e-7, tol_rel=1e-5, force=Non
             if active.any() else np.zeros(len(boxes), bool)
         split |= forced
         split_axis = np.where(forced, forced_axis, axis)
-        if not split.any() or len(boxes) + split.sum() > max_boxes:
+        if not split.any() or done_boxes + len(boxes) + split.sum() > max_boxes:
             break
+        settled = ~active & (np.bincount(owner, forced, regions) == 0)
         children = _split(boxes[split], split_axis[split])
         child_owner = np.concatenate([owner[split], owner[split]])
         v, e, a = _rule(func, children, child_owner)
         f, fa = force(children, child_owner)
         evaluations += len(children) * len(_POINTS)
-        keep = ~split
+        if settled.any():
+            done_val[:, settled], done_err[:, settled] = total[:, settled], total_err[:, settled]
+            done_boxes += int(settled[owner].sum())
+        keep = ~split & ~settled[owner]
         boxes = np.concatenate([boxes[keep], children])
         owner = np.concatenate([owner[keep], child_owner])
         val = np.concatenate([val[:, keep], v], axis=1)
@@ -159,9 +170,8 @@ def integrate(func, boxes, owner, regions, tol_abs=1e-7, tol_rel=1e-5, force=Non
         axis = np.concatenate([axis[keep], a])
         forced = np.concatenate([forced[keep], f])
         forced_axis = np.concatenate([forced_axis[keep], fa])
-    total = np.stack([np.bincount(owner, v, regions) for v in val], -1)
-    total_err = np.stack([np.bincount(owner, e, regions) for e in err], -1)
+    total = np.stack([np.bincount(owner, v, regions) for v in val], -1) + done_val.T
+    total_err = np.stack([np.bincount(owner, e, regions) for e in err], -1) + done_err.T
     tol = _tolerance(np.abs(total).max(axis=1), tol_abs, tol_rel, tol_sqrt)
-    return Result(total, total_err, len(boxes), evaluations, rounds,
+    return Result(total, total_err, done_boxes + len(boxes), evaluations, rounds,
                   total_err.max(axis=1) <= tol)
-
