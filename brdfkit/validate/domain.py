@@ -57,14 +57,16 @@ class Domains:
         axes = np.stack([d.axes for d in self.doms])             # (R, 3, 3)
         self.table = np.concatenate([axes.reshape(len(self.doms), 9),
                                      np.array([[d.k] for d in self.doms])], 1)
+        self._table_jit = None
 
     def _columns(self, r):
         """The 9 axis entries and k of domain ``r`` per lane (mi.Float64 each)."""
         import drjit as dr
         import mitsuba as mi
+        if self._table_jit is None:        # once: an adaptive cubature maps every round
+            self._table_jit = [to_jit(mi.Float64, self.table[:, j]) for j in range(10)]
         r = r if isinstance(r, mi.UInt32) else to_jit(mi.UInt32, r)
-        return [dr.gather(mi.Float64, to_jit(mi.Float64, self.table[:, j]), r)
-                for j in range(10)]
+        return [dr.gather(mi.Float64, column, r) for column in self._table_jit]
 
     def forward_jit(self, p, r):
         """(directions mi.Vector3f, Jacobians d(omega)/(d phi ds) mi.Float64) of

@@ -127,14 +127,15 @@ def chart_refinement(lobes, forward):
     def force(boxes, owner):
         x0, x1, y0, y1 = boxes.T
         xm, ym = (x0 + x1) / 2, (y0 + y1) / 2
-
-        def at(x, y):
-            return forward(np.stack([x, y], -1), owner)
-
-        mid = at(xm, ym)
-        size = 2 * np.max([_angle(mid, at(x, y)) for x in (x0, x1) for y in (y0, y1)], axis=0)
-        along_x = _angle(at(x0, ym), at(x1, ym))
-        along_y = _angle(at(xm, y0), at(xm, y1))
+        # the centre, the four corners and the four edge midpoints, mapped in one call
+        xs = (xm, x0, x0, x1, x1, x0, x1, xm, xm)
+        ys = (ym, y0, y1, y0, y1, ym, ym, y0, y1)
+        w = forward(np.stack([np.concatenate(xs), np.concatenate(ys)], -1),
+                    np.tile(owner, len(xs))).reshape(len(xs), len(boxes), 3)
+        mid = w[0]
+        size = 2 * np.max([_angle(mid, w[k]) for k in range(1, 5)], axis=0)
+        along_x = _angle(w[5], w[6])
+        along_y = _angle(w[7], w[8])
         split = np.zeros(len(boxes), bool)
         for k in range(most):
             w = width[owner, k]
