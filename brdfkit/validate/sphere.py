@@ -69,7 +69,7 @@ def lobe_refinement(lobes):
             for wrap in (-2 * np.pi, 0.0, 2 * np.pi):      # phi is periodic
                 p = np.stack([np.clip(phi_c[owner, k] + wrap, boxes[:, 0], boxes[:, 1]),
                               np.clip(c[:, 2], boxes[:, 2], boxes[:, 3])], -1)
-                dist = np.minimum(dist, np.arccos(np.clip((peaks.chart(p) * c).sum(-1), -1, 1)))
+                dist = np.minimum(dist, np.arccos(np.clip(_dot(peaks.chart(p), c), -1, 1)))
             split |= np.isfinite(w) & (dist < NEAR * w) & (size > FINE * w)
         return split, np.where(along_phi > along_theta, 0, 1)
     return force
@@ -113,8 +113,14 @@ def integrate(func, scalar, regions, z_range, seeds=None, tol_abs=5e-6, tol_rel=
     return res.value, error, lobes, res
 
 
+def _dot(a, b):
+    """Row-wise dot products of (..., 3) arrays, summed in the order ``(a * b).sum(-1)``
+    sums them (the same numbers), without numpy's slow reduction over a length-3 axis."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def _angle(a, b):
-    return np.arccos(np.clip((a * b).sum(-1), -1.0, 1.0))
+    return np.arccos(np.clip(_dot(a, b), -1.0, 1.0))
 
 
 def chart_refinement(lobes, forward):
