@@ -32,7 +32,7 @@ PYTHONWARNINGS="ignore:Editable installation" .venv/bin/python -m pip install -q
 # Byte-compiled as pip compiles an installed package: an editable install leaves our
 # sources uncompiled, and where PYTHONDONTWRITEBYTECODE is set (the standard machine
 # image sets it) every process, each report worker included, would compile them
-# again (about 0.3 s of CPU a process, docs/performance.md). A source changed later
+# again (0.2-0.3 s of CPU a process, docs/performance.md). A source changed later
 # is compiled in memory, as before; its stale .pyc is never used.
 .venv/bin/python -m compileall -q brdfkit mitsuba_plugins >/dev/null
 

@@ -136,12 +136,12 @@ def chart_refinement(lobes, forward):
         # the centre, the four corners and the four edge midpoints, mapped in one call
         xs = (xm, x0, x0, x1, x1, x0, x1, xm, xm)
         ys = (ym, y0, y1, y0, y1, ym, ym, y0, y1)
-        w = forward(np.stack([np.concatenate(xs), np.concatenate(ys)], -1),
-                    np.tile(owner, len(xs))).reshape(len(xs), len(boxes), 3)
-        mid = w[0]
-        size = 2 * np.max([_angle(mid, w[k]) for k in range(1, 5)], axis=0)
-        along_x = _angle(w[5], w[6])
-        along_y = _angle(w[7], w[8])
+        dirs = forward(np.stack([np.concatenate(xs), np.concatenate(ys)], -1),
+                       np.tile(owner, len(xs))).reshape(len(xs), len(boxes), 3)
+        mid = dirs[0]
+        size = 2 * np.max([_angle(mid, dirs[k]) for k in range(1, 5)], axis=0)
+        along_x = _angle(dirs[5], dirs[6])
+        along_y = _angle(dirs[7], dirs[8])
         split = np.zeros(len(boxes), bool)
         for k in range(most):
             w = width[owner, k]
