@@ -48,7 +48,9 @@ def test_regions_together_are_integrated_as_each_alone():
     assert len(set(rounds)) >= 3, rounds           # they converge at different rounds
     for r, a in enumerate(alone):
         assert together.value[r] == pytest.approx(a.value[0], rel=1e-12, abs=0)
-        assert together.error[r] == pytest.approx(a.error[0], rel=1e-9, abs=1e-14)   # matmul rounding
+        # errors as small as rounding (the constant's) round apart in matrix products
+        # of other shapes
+        assert together.error[r] == pytest.approx(a.error[0], rel=1e-9, abs=1e-14)
     assert together.boxes == sum(a.boxes for a in alone)
     assert together.evaluations == sum(a.evaluations for a in alone)
 
