@@ -34,10 +34,10 @@ def force(boxes, owner):
 
 def run(regions):
     boxes = np.tile([0.0, 1.0, 0.0, 1.0], (len(regions), 1))
-    # each region's own owner index inside this call, its integrand that of `regions`
-    return cubature.integrate(lambda p, own: integrand(p, np.asarray(regions)[own]), boxes,
+    kind = np.asarray(regions)      # owner i of this call is integrand region regions[i]
+    return cubature.integrate(lambda p, own: integrand(p, kind[own]), boxes,
                               np.arange(len(regions)), len(regions), tol_abs=1e-8,
-                              tol_rel=1e-6, force=lambda b, o: force(b, np.asarray(regions)[o]))
+                              tol_rel=1e-6, force=lambda b, o: force(b, kind[o]))
 
 
 def test_regions_together_are_integrated_as_each_alone():
