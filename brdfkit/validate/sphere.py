@@ -69,7 +69,7 @@ def lobe_refinement(lobes):
             for wrap in (-2 * np.pi, 0.0, 2 * np.pi):      # phi is periodic
                 p = np.stack([np.clip(phi_c[owner, k] + wrap, boxes[:, 0], boxes[:, 1]),
                               np.clip(c[:, 2], boxes[:, 2], boxes[:, 3])], -1)
-                dist = np.minimum(dist, np.arccos(np.clip(_dot(peaks.chart(p), c), -1, 1)))
+                dist = np.minimum(dist, _angle(peaks.chart(p), c))
             split |= np.isfinite(w) & (dist < NEAR * w) & (size > FINE * w)
         return split, np.where(along_phi > along_theta, 0, 1)
     return force
