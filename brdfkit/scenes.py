@@ -206,3 +206,38 @@ def load(scene, material=None, **params):
         resolver.clear()
         for p in search_path:
             resolver.append(p)
+
+
+def bake_environment(scene, width=512, ss=8, **params):
+    """The radiance of ``scene``'s first emitter (an environment: ``sunsky``) on a
+    ``width`` x ``width / 2`` latitude-longitude grid in the convention of Mitsuba's
+    ``envmap`` (y up: u = atan2(d.x, -d.z) / 2 pi, v = acos(d.y) / pi), each pixel the
+    mean of ``ss`` x ``ss`` directions on a regular sub-grid; a float32 array
+    (height, width, 3) of the current (RGB) variant.  ``params``: the scene's
+    ``<default>`` overrides.  ``scenes/sky.exr`` is ``sunsky`` baked so
+    (``scripts/bake_sky.py``): an ``envmap`` renders it at half the cost of the
+    analytic emitter (docs/rendering.md), the way pbrt-v4's ``imgtool makesky`` bakes
+    its Hosek-Wilkie skies.
+
+    >>> import brdfkit; _ = brdfkit.set_variant("llvm_ad_rgb")
+    >>> sky = bake_environment("sunsky", width=16, ss=2)
+    >>> sky.shape, bool(sky[:4].min() > 0), float(abs(sky[4:]).max())   # black below
+    ((8, 16, 3), True, 0.0)
+    """
+    import drjit as dr
+    import mitsuba as mi
+    import numpy as np
+    emitter = load(scene, **params).emitters()[0]
+    height = width // 2
+    j, i = np.meshgrid(np.arange(height), np.arange(width), indexing="ij")
+    total = np.zeros((height, width, 3))
+    for a in range(ss):
+        for b in range(ss):
+            phi = (i + (b + 0.5) / ss) / width * 2 * np.pi
+            theta = (j + (a + 0.5) / ss) / height * np.pi
+            d = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta),
+                          -np.sin(theta) * np.cos(phi)], -1).reshape(-1, 3)
+            si = dr.zeros(mi.SurfaceInteraction3f, len(d))
+            si.wi = mi.Vector3f(-d[:, 0], -d[:, 1], -d[:, 2])     # towards the viewer
+            total += np.array(emitter.eval(si)).T.reshape(height, width, 3)
+    return (total / ss ** 2).astype(np.float32)

@@ -1,12 +1,8 @@
-<!-- brdfkit: Sky: a sphere under Mitsuba's sunsky (Hosek-Wilkie sky and sun, the sun upper left in front, black below the horizon): a structured environment whose reflection shows lobe shape and tails. -->
+<!-- brdfkit: Sky: a sphere under a sky and sun (sunsky.xml's Hosek-Wilkie sky at its defaults, baked into an environment map; the sun upper left in front, black below the horizon): a structured environment whose reflection shows lobe shape and tails. -->
 <scene version="3.0.0">
     <default name="spp" value="64"/>
     <default name="res" value="128"/>
     <default name="max_depth" value="3"/>
-    <default name="sun_direction" value="-1, 1, 1"/>
-    <default name="turbidity" value="3"/>
-    <default name="sun_scale" value="2"/>
-    <default name="sky_scale" value="2"/>
 
     <integrator type="path">
         <integer name="max_depth" value="$max_depth"/>
@@ -34,22 +30,14 @@
         <ref id="material"/>
     </shape>
 
-    <!-- sunsky's zenith is its local +z; to_world turns it to the scene's up, +y.
-         sun_direction (world space, towards the sun) -1, 1, 1: 35 degrees above the
-         horizon, from the upper left in front, so that the sun's mirror reflection lies on
-         the visible hemisphere (upper left, about 27 degrees from the centre) with room
-         around it for lobe tails. The sky is black below the horizon: the lower half of a
-         mirror sphere reflects nothing, and how a lobe blurs that horizon shows its shape.
-         Scales 2: sunsky radiance is physical; at 2 the catalog's Lambert (albedo 0.8)
-         peaks at about its albedo (0.77), as under directional.xml's light.
-         Turbidity in [1, 10]. -->
-    <emitter type="sunsky">
-        <vector name="sun_direction" value="$sun_direction"/>
-        <float name="turbidity" value="$turbidity"/>
-        <float name="sun_scale" value="$sun_scale"/>
-        <float name="sky_scale" value="$sky_scale"/>
-        <transform name="to_world">
-            <rotate x="1" angle="-90"/>
-        </transform>
+    <!-- sky.exr is sunsky.xml's emitter at its defaults (sun 35 degrees above the
+         horizon from the upper left in front, turbidity 3, scales 2) on a 512 x 256
+         latitude-longitude grid, 8 x 8 directions per pixel (pixels of 0.7 degrees,
+         about the sun's 0.53): written by scripts/bake_sky.py, checked against a fresh
+         bake by tests/test_scenes.py. An envmap renders it at about half the analytic
+         emitter's cost, within ΔE2000 0.15 of it on the catalog's presets
+         (docs/rendering.md); sunsky.xml moves the sun. -->
+    <emitter type="envmap">
+        <string name="filename" value="sky.exr"/>
     </emitter>
 </scene>

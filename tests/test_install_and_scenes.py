@@ -137,7 +137,8 @@ def expected_members():
             dirs[:] = [d for d in dirs if d != "__pycache__"]
             rel = os.path.relpath(folder, ROOT).replace(os.sep, "/")
             out.update(f"{rel}/{f}" for f in files if f.endswith(".py"))
-    scene_files = [f for f in os.listdir(os.path.join(ROOT, "scenes")) if f.endswith(".xml")]
+    scene_files = [f for f in os.listdir(os.path.join(ROOT, "scenes"))
+                   if f.endswith((".xml", ".exr"))]        # the scenes and sky.xml's map
     assert scene_files
     out.update(f"brdfkit/data/scenes/{f}" for f in scene_files)
     return out

@@ -1,11 +1,13 @@
 """The shipped scenes: each renders, and each does what its description says.
 
 studio is the sum of its two lights; sky is a structured environment (sun upper left,
-black below the horizon); interreflection's deep paths carry light, and more of it for
-an energy-gaining material.  Where noise enters, each test states its significance or
+black below the horizon), sunsky.xml's sky baked (the map a fresh bake, the renders
+sunsky's); interreflection's deep paths carry light, and more of it for an
+energy-gaining material.  Where noise enters, each test states its significance or
 its margin in standard errors.
 """
 
+import os
 import warnings
 import xml.etree.ElementTree as ET
 
@@ -18,6 +20,7 @@ from brdfkit.cli import main
 from brdfkit.render import render
 
 MIRROR = '{"type": "roughconductor", "distribution": "ggx", "alpha": 0.01}'
+BAKE_WIDTH, BAKE_SS = 512, 8     # scripts/bake_sky.py's
 ALPHA = 0.01          # family-wise significance of each statistical test
 
 
@@ -131,15 +134,55 @@ def test_sky_is_a_structured_environment_where_furnace_is_not():
     assert cv(sky) > 10 * cv(furnace)
 
 
-@pytest.mark.parametrize("sun_direction,left", [((-1, 1, 1), True), ((1, 1, 1), False)])
-def test_the_suns_reflection_is_on_the_visible_upper_hemisphere(sun_direction, left):
+@pytest.mark.parametrize("scene,sun_direction,left", [
+    ("sky", None, True), ("sunsky", (-1, 1, 1), True), ("sunsky", (1, 1, 1), False)])
+def test_the_suns_reflection_is_on_the_visible_upper_hemisphere(scene, sun_direction, left):
     """The brightest 3x3 block of a GGX 0.1 sphere under sky lies in the upper quadrant on
-    the sun's side (the default sun is upper left, in front; sun_direction moves it)."""
+    the sun's side (the default sun is upper left, in front; sunsky's sun_direction moves
+    it)."""
     res = 32
-    lum = img("sky", "ggx-0.1", spp=16, res=res, sun_direction=sun_direction).mean(-1)
+    moved = {} if sun_direction is None else {"sun_direction": sun_direction}
+    lum = img(scene, "ggx-0.1", spp=16, res=res, **moved).mean(-1)
     blocks = sum(np.roll(np.roll(lum, i, 0), j, 1) for i in (-1, 0, 1) for j in (-1, 0, 1))
     row, col = np.unravel_index(np.argmax(blocks), blocks.shape)
     assert row < res / 2 and (col < res / 2) == left, (row, col)
+
+
+@pytest.mark.slow
+def test_the_shipped_sky_map_is_sunsky_baked_again():
+    """scenes/sky.exr equals a fresh bake of sunsky.xml's emitter at its defaults
+    (scripts/bake_sky.py's settings), pixel for pixel within float32 rounding; the map's
+    upper half holds the sky and the sun (its brightest pixel 35 degrees above the
+    horizon, where sun_direction (-1, 1, 1) points), its lower half is black."""
+    import mitsuba as mi
+    from brdfkit.threads import exr_safe
+    with exr_safe():
+        shipped = np.array(mi.Bitmap(os.path.join(scenes.SCENE_DIR, "sky.exr")))
+    baked = scenes.bake_environment("sunsky", BAKE_WIDTH, BAKE_SS)
+    assert shipped.shape == baked.shape == (BAKE_WIDTH // 2, BAKE_WIDTH, 3)
+    np.testing.assert_allclose(shipped, baked, rtol=1e-4, atol=1e-6)
+    half = BAKE_WIDTH // 4
+    assert shipped[:half].min() > 0 and not shipped[half:].any()
+    row = np.unravel_index(np.argmax(shipped.sum(-1)), shipped.shape[:2])[0]
+    elevation = 90 - (row + 0.5) * 180 / (BAKE_WIDTH // 2)
+    assert abs(elevation - np.degrees(np.arcsin(1 / np.sqrt(3)))) < 1.0   # 35.3 degrees
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("material", ["lambert", "ggx-0.1"])
+def test_sky_renders_as_sunsky_does(material):
+    """The baked sky lights a sphere as the analytic sunsky does: mean ΔE2000 over the
+    sphere within 0.3 once the noise of both is removed, the mean radiance within 2 %
+    (docs/rendering.md measured 0.00-0.14 and 0.7-1.1 % over eight presets)."""
+    from brdfkit import metrics
+    m = materials.resolve(material)
+    a, b = (render(s, m, spp=256, res=48, seed=k, progress=False, noise=True)
+            for k, s in enumerate(("sunsky", "sky")))
+    d = metrics.denoised(b.image, a.image, b.variance, a.variance, b.noise, a.noise,
+                         mask=a.mask)
+    assert d["delta_e2000_mean"] < 0.3, d
+    w = a.mask[..., None]
+    assert abs((b.image * w).sum() / (a.image * w).sum() - 1) < 0.02
 
 
 # ---------------------------------------------------------------------------- interreflection
