@@ -100,8 +100,12 @@ def test_every_scene_loads_and_renders(variant, scene):
 
 
 def test_scenes_open_in_plain_mitsuba_with_their_default_material():
+    from brdfkit.threads import exr_safe
     for scene in scenes.available():
-        s = mi.load_file(scenes.path_of(scene), spp=1, res=8)
+        # sky.xml reads an EXR, which Mitsuba cannot with one Dr.Jit thread (the test
+        # workers' setting; plain Mitsuba runs a thread per core): brdfkit.threads
+        with exr_safe():
+            s = mi.load_file(scenes.path_of(scene), spp=1, res=8)
         assert "diffuse" in str(s.shapes()[0].bsdf()).lower()
 
 
