@@ -215,8 +215,8 @@ def bake_environment(scene, width=512, ss=8, **params):
     mean of ``ss`` x ``ss`` directions on a regular sub-grid; a float32 array
     (height, width, 3) of the current (RGB) variant.  ``params``: the scene's
     ``<default>`` overrides.  ``scenes/sky.exr`` is ``sunsky`` baked so
-    (``scripts/bake_sky.py``): an ``envmap`` renders it at half the cost of the
-    analytic emitter (docs/rendering.md), the way pbrt-v4's ``imgtool makesky`` bakes
+    (``scripts/bake_sky.py``): an ``envmap`` renders it at about half the cost of
+    the analytic emitter (docs/rendering.md), the way pbrt-v4's ``imgtool makesky`` bakes
     its Hosek-Wilkie skies.
 
     >>> import brdfkit; _ = brdfkit.set_variant("llvm_ad_rgb")

@@ -35,7 +35,7 @@
          latitude-longitude grid, 8 x 8 directions per pixel (pixels of 0.7 degrees,
          about the sun's 0.53): written by scripts/bake_sky.py, checked against a fresh
          bake by tests/test_scenes.py. An envmap renders it at about half the analytic
-         emitter's cost, within ΔE2000 0.15 of it on the catalog's presets
+         emitter's cost, within ΔE2000 0.15 of it on eight of the catalog's presets
          (docs/rendering.md); sunsky.xml moves the sun. -->
     <emitter type="envmap">
         <string name="filename" value="sky.exr"/>
