@@ -38,11 +38,9 @@ def sunsky_xml():
 
 def bake(width, ss, path):
     """The sunsky's radiance on a width x width/2 lat-long grid, written to ``path``."""
-    import mitsuba as mi
-
-    from brdfkit import scenes, threads
-    with threads.exr_safe():
-        mi.Bitmap(scenes.bake_environment("sunsky", width, ss)).write(path)
+    from brdfkit import scenes
+    from brdfkit.render import write_exr
+    write_exr(path, scenes.bake_environment("sunsky", width, ss))
     return path
 
 

@@ -11,7 +11,7 @@ import sys
 
 import brdfkit
 from brdfkit import scenes
-from brdfkit.threads import exr_safe
+from brdfkit.render import write_exr
 
 WIDTH, SS = 512, 8
 
@@ -21,10 +21,8 @@ def main(argv=None):
     out = argv[0] if argv else os.path.join(os.path.dirname(os.path.abspath(__file__)),
                                             "..", "scenes", "sky.exr")
     brdfkit.set_variant("llvm_ad_rgb")
-    import mitsuba as mi
     image = scenes.bake_environment("sunsky", WIDTH, SS)
-    with exr_safe():
-        mi.Bitmap(image).write(out)
+    write_exr(out, image)
     print(f"wrote {out}: {image.shape[1]} x {image.shape[0]}, {SS}^2 directions per pixel")
 
 

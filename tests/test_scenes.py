@@ -154,10 +154,8 @@ def test_the_shipped_sky_map_is_sunsky_baked_again():
     (scripts/bake_sky.py's settings), pixel for pixel within float32 rounding; the map's
     upper half holds the sky and the sun (its brightest pixel 35 degrees above the
     horizon, where sun_direction (-1, 1, 1) points), its lower half is black."""
-    import mitsuba as mi
-    from brdfkit.threads import exr_safe
-    with exr_safe():
-        shipped = np.array(mi.Bitmap(os.path.join(scenes.SCENE_DIR, "sky.exr")))
+    from brdfkit.render import read_exr
+    shipped = read_exr(os.path.join(scenes.SCENE_DIR, "sky.exr"))
     baked = scenes.bake_environment("sunsky", BAKE_WIDTH, BAKE_SS)
     assert shipped.shape == baked.shape == (BAKE_WIDTH // 2, BAKE_WIDTH, 3)
     np.testing.assert_allclose(shipped, baked, rtol=1e-4, atol=1e-6)
