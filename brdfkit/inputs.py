@@ -23,6 +23,7 @@ import ast
 import os
 import re
 
+from . import exrfile
 from .io import sha256_file_cached
 
 _XML_NAMES = (re.compile(r"""<string\s+name\s*=\s*["']filename["']\s+value\s*=\s*["']"""
@@ -71,29 +72,46 @@ def resolve(name, dirs):
     return None
 
 
-def digest(obj, dirs, _seen=None):
-    """``{name as written: SHA-256 of the file, or "missing"}`` for every file ``obj``
-    names (XML files it includes read in turn); empty when it names none."""
-    seen = set() if _seen is None else _seen
-    out = {}
+def _walk(obj, dirs, seen, prefix=""):
+    """``(name as written, path or None)`` for every file ``obj`` names, each path once,
+    the files of an included XML file after it (their names prefixed ``name:``)."""
     for name in names_in(obj):
         path = resolve(name, dirs)
         if path is None:
-            out[name] = "missing"
+            yield prefix + name, None
             continue
         if path in seen:
             continue
         seen.add(path)
-        out[name] = sha256_file_cached(path)
+        yield prefix + name, path
         if path.endswith(".xml"):
             try:
                 with open(path, encoding="utf-8") as f:
                     text = f.read()
             except (OSError, UnicodeDecodeError):
                 continue
-            inner = digest(text, [os.path.dirname(path)] + list(dirs), seen)
-            out.update({f"{name}:{k}": v for k, v in inner.items()})
-    return dict(sorted(out.items()))
+            yield from _walk(text, [os.path.dirname(path)] + list(dirs), seen,
+                             f"{prefix}{name}:")
+
+
+def digest(obj, dirs):
+    """``{name as written: SHA-256 of the file, or "missing"}`` for every file ``obj``
+    names (XML files it includes read in turn); empty when it names none."""
+    return dict(sorted((name, "missing" if path is None else sha256_file_cached(path))
+                       for name, path in _walk(obj, dirs, set())))
+
+
+def damaged(obj, dirs):
+    """``(path, why)`` of the first file ``obj`` names that Mitsuba could not read
+    whole, or None.  OpenEXR files are checked (:func:`brdfkit.exrfile.check`: Mitsuba
+    aborts the process on a cut-short one instead of raising); a missing file or
+    another format is left to Mitsuba, which raises a clear error for them."""
+    for _, path in _walk(obj, dirs, set()):
+        if path is not None and path.lower().endswith(".exr"):
+            why = exrfile.check(path)
+            if why:
+                return path, why
+    return None
 
 
 def _local_module(name, folder):

@@ -18,7 +18,7 @@ import os
 import re
 import xml.etree.ElementTree as ET
 
-from . import models as _models
+from . import inputs, models as _models
 from .errors import ParameterError
 from .io import sha256_file_cached
 from .models.base import RGB_VARIANTS_KEY
@@ -63,6 +63,10 @@ class Material:
         else:
             check_bsdf_type(self.spec.get("type"), self.name, self.plugin_name)
             loader, arg = mi.load_dict, for_variant(self.spec)
+        bad = inputs.damaged(self.spec, inputs.search_dirs())
+        if bad:
+            raise ParameterError("material", self.name,
+                                 f"made of readable files; {bad[0]}: {bad[1]}")
         try:
             with exr_safe():            # a bitmap texture may be an EXR
                 obj = loader(arg)

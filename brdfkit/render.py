@@ -20,7 +20,7 @@ from typing import Optional
 
 import numpy as np
 
-from . import inputs, scenes
+from . import exrfile, inputs, scenes
 from .errors import ParameterError
 from .io import atomic_path, atomic_write_json, code_digest
 from .threads import exr_safe, flushing_denormals
@@ -271,7 +271,12 @@ def write_outputs(result, folder):
 
 
 def read_exr(path):
+    """The RGB of the EXR ``path`` (H, W, 3) float32; ValueError for a damaged file
+    (:mod:`brdfkit.exrfile`: Mitsuba would abort on a cut-short one)."""
     import mitsuba as mi
+    why = exrfile.check(path)
+    if why:
+        raise ValueError(f"{path}: {why}")
     with exr_safe():
         return np.array(mi.Bitmap(path), dtype=np.float32)[..., :3]
 

@@ -21,6 +21,7 @@ import re
 import xml.etree.ElementTree as ET
 from importlib import resources
 
+from . import inputs
 from .errors import ParameterError
 from .materials import for_variant
 from .mitsuba_xml import bsdf_element
@@ -127,10 +128,16 @@ def path_of(scene):
         For an unknown name, a missing file, a file that is not well-formed XML
         (naming the parser's line and column, counted from 1), a root element
         other than ``<scene>``, a scene without ``<bsdf id="material">``, or one
-        without a ``<sensor>`` (unless it ``<include>``s files, which may hold it).
+        without a ``<sensor>`` (unless it ``<include>``s files, which may hold it),
+        or one naming a damaged file (:func:`brdfkit.inputs.damaged`).
     """
     path = _resolve(scene)
     _parse(path)
+    with open(path, encoding="utf-8", errors="replace") as f:
+        bad = inputs.damaged(f.read(), inputs.search_dirs(path))
+    if bad:
+        raise ParameterError("--scene", scene, f"a scene whose files are readable; "
+                                               f"{bad[0]}: {bad[1]}")
     return path
 
 
@@ -175,8 +182,9 @@ def load(scene, material=None, **params):
     Raises
     ------
     ParameterError
-        For an undeclared parameter name, or when Mitsuba cannot load the scene
-        (with Mitsuba's last message).
+        For an undeclared parameter name, a damaged file the scene or material
+        names (:func:`brdfkit.inputs.damaged`), or when Mitsuba cannot load the
+        scene (with Mitsuba's last message).
     """
     import mitsuba as mi
     path = _resolve(scene)
@@ -191,6 +199,9 @@ def load(scene, material=None, **params):
         raise ParameterError("scene parameter", unknown[0], allowed)
     args = {k: ", ".join(str(x) for x in v) if isinstance(v, (list, tuple)) else str(v)
             for k, v in params.items()}
+    bad = inputs.damaged(text, inputs.search_dirs(path))
+    if bad:
+        raise ParameterError("scene", scene, f"made of readable files; {bad[0]}: {bad[1]}")
     resolver = mi.file_resolver()
     search_path = list(resolver)
     resolver.prepend(os.path.dirname(path))
