@@ -2,6 +2,7 @@
 
 import math
 
+import drjit as dr
 import mitsuba as mi
 import numpy as np
 import pytest
@@ -233,6 +234,44 @@ def test_a_lobe_narrower_than_float32_resolves_is_skipped_never_failed(llvm_rgb,
             assert "narrower than float32" in r.summary
     res = validate(mi.load_dict({"type": "phong", "exponent": 1e9}), checks=["energy"])
     assert res["energy"].verdict == "pass"
+
+
+@pytest.mark.slow
+def test_a_narrow_lobe_whose_pdf_is_nan_elsewhere_fails_sampling_not_skipped(llvm_rgb):
+    """The sampling check stops before its chi-square cubature when a lobe is
+    narrower than float32 resolves; a pdf that is NaN away from the lobe (a Phong lobe
+    alone: no sample goes there) is still met before that stop (the lobe search and
+    the pdf's integral over the sphere query ``pdf`` everywhere), and fails."""
+    class NanAside(mi.BSDF):
+        def __init__(self, props):
+            mi.BSDF.__init__(self, props)
+            self.inner = mi.load_dict({"type": "phong", "exponent": 1e10,
+                                       "diffuse_reflectance": 0.0})
+            self.m_flags, self.m_components = self.inner.m_flags, self.inner.m_components
+
+        def _nan(self, wo, value):
+            return dr.select(wo.x > 0.5, dr.nan, value)
+
+        def sample(self, ctx, si, s1, s2, active=True):
+            return self.inner.sample(ctx, si, s1, s2, active)
+
+        def eval(self, ctx, si, wo, active=True):
+            return self.inner.eval(ctx, si, wo, active)
+
+        def pdf(self, ctx, si, wo, active=True):
+            return self._nan(wo, self.inner.pdf(ctx, si, wo, active))
+
+        def eval_pdf(self, ctx, si, wo, active=True):
+            value, pdf = self.inner.eval_pdf(ctx, si, wo, active)
+            return value, self._nan(wo, pdf)
+
+        def traverse(self, callback):
+            pass
+
+    res = validate(NanAside(mi.Properties()), checks=["sampling"])["sampling"]
+    assert res.verdict == "fail" and "non-finite" in res.summary, res.summary
+    plain = validate(mi.load_dict({"type": "phong", "exponent": 1e10}), checks=["sampling"])
+    assert plain["sampling"].verdict == "skipped"
 
 
 @pytest.mark.slow

@@ -256,11 +256,17 @@ def consistency(bsdfs, wi, which, seed, count=1 << 16):
 
 
 def sampling_table(bsdfs, angles, samples=1_000_000, res=48, seed=0, chi2_boxes=None,
-                   consistency_samples=1 << 16, **mass_options):
+                   consistency_samples=1 << 16, stop_unresolved=False, **mass_options):
     """The sampling figures of several BSDFs (of one model) at several angles,
     in a few launches: a list (B x A, BSDF-major) of per-region rows, and the
     count of non-finite values met.  ``mass_options`` go to the cubature of the
-    pdf's integral (:func:`brdfkit.validate.sphere.integrate`)."""
+    pdf's integral (:func:`brdfkit.validate.sphere.integrate`).
+
+    ``stop_unresolved``: where a lobe is narrower than float32 resolves
+    (:func:`brdfkit.validate.peaks.narrowest_unresolved`), and neither the samples,
+    the lobe search nor the pdf's integral over the sphere met a non-finite value,
+    return ``(None, 0, None, lobes)`` before the chi-square's cubature (most of the
+    check's time: 2 of 2.5 s for Phong at 1e10), whose figures would not be judged."""
     wi0 = query.spherical(np.radians(angles), 0.0)
     wi = np.tile(wi0, (len(bsdfs), 1))
     which = np.repeat(np.arange(len(bsdfs)), len(angles))
@@ -273,14 +279,16 @@ def sampling_table(bsdfs, angles, samples=1_000_000, res=48, seed=0, chi2_boxes=
                                             reflection_only)
     counter[0] += bad
     doms, lobes = histogram_domains(pdf, wi, probe_wo, probe_pdf, z_range)
+    mass, mass_err, _, _ = sphere.integrate(lambda own, wo: pdf(own, wo)[None], pdf, len(wi),
+                                            z_range, lobes=lobes, **mass_options)
+    if stop_unresolved and not counter[0] and peaks.narrowest_unresolved(lobes) is not None:
+        return None, 0, None, lobes
     cells = 2 * res * res
     index = domain.Domains(doms).cell_index_jit(drawn["wo"], drawn["region"], res) + \
         drawn["region"] * cells
     index = np.array(dr.gather(mi.UInt32, index, dr.compress(drawn["valid"])))
     observed = np.bincount(index, minlength=len(wi) * cells).reshape(len(wi), cells)
     exp_p, exp_err, cub = expected_probabilities(pdf, doms, lobes, res, samples, chi2_boxes)
-    mass, mass_err, _, _ = sphere.integrate(lambda own, wo: pdf(own, wo)[None], pdf, len(wi),
-                                            z_range, lobes=lobes, **mass_options)
     cons = consistency(bsdfs, wi, which, (int(seed) * 7919 + 2) & 0xFFFFFFFF,
                        consistency_samples)
     rows = []
@@ -354,7 +362,8 @@ def sampling(bsdf, angles=None, samples=1_000_000, res=48, seed=0, significance=
         return _non_delta(bsdf, angles, samples, res, seed, significance, tol)
     angles = check_angles(default_angles(bsdf) if angles is None else angles)
     alpha = sidak(significance, tests_in(angles))
-    rows, non_finite, cub, lobes = sampling_table([bsdf], angles, samples, res, seed)
+    rows, non_finite, cub, lobes = sampling_table([bsdf], angles, samples, res, seed,
+                                                  stop_unresolved=True)
     narrow = peaks.narrowest_unresolved(lobes)
     if narrow is not None and not non_finite:
         return CheckResult("sampling", "skipped", peaks.unresolved_summary(narrow),
