@@ -5,6 +5,8 @@ plugins import nothing of brdfkit."""
 import ast
 import os
 
+import pytest
+
 ROOT = os.path.join(os.path.dirname(__file__), "..")
 
 
@@ -87,3 +89,25 @@ def test_the_plugins_import_nothing_of_brdfkit():
                      [node.module or ""] if isinstance(node, ast.ImportFrom) and
                      not node.level else [])
             assert not any(n.split(".")[0] == "brdfkit" for n in names), mod
+
+
+@pytest.mark.slow
+def test_a_report_worker_starts_without_the_planner_or_matplotlib():
+    """A report worker's start (its setup, then ``brdfkit.report.jobs``, which every
+    job's function lives in) imports neither the planner nor matplotlib nor scipy:
+    a job that draws or tests imports them itself (docs/performance.md: 0.9 s of
+    every worker's start)."""
+    import subprocess
+    import sys
+    heavy = ("matplotlib.pyplot", "scipy.special", "brdfkit.report.run", "brdfkit.report.spec")
+    code = ("import sys; from brdfkit.pool import init_worker; init_worker('llvm_ad_rgb'); "
+            "import brdfkit.report.jobs; "
+            f"print([m for m in {heavy!r} if m in sys.modules])")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       cwd=ROOT, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]", r.stdout
+    code = "from brdfkit.report import load_spec, run_report; print(load_spec.__module__)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       cwd=ROOT, timeout=120)
+    assert r.stdout.strip() == "brdfkit.report.spec", r.stderr
