@@ -136,11 +136,14 @@ def problem(path):
                       for a, k in zip(parts, kinds)]
             if any(c is None for c in counts) or flags & DEEP or any(b"deep" in k for k in kinds):
                 return None             # a layout this check does not know: Mitsuba decides
+            total = sum(counts)
+            if min(counts) < 0 or 8 * total > size - f.tell():
+                return (f"its chunk table of {total} entries does not fit in the file's "
+                        f"{size} bytes: the file is damaged or cut short")
             tables = [struct.unpack(f"<{c}Q", r.take(8 * c)) for c in counts]
             start = f.tell()
-            total = sum(counts)
             index = 0
-            for part, (offsets, kind) in enumerate(zip(tables, kinds)):
+            for offsets, kind in zip(tables, kinds):
                 tiled = b"tiledimage" in kind or (not multipart and flags & TILED)
                 head = (4 if multipart else 0) + (20 if tiled else 8)
                 for offset in offsets:
@@ -155,6 +158,8 @@ def problem(path):
                                 f"past the file's {size} bytes: the file is cut short")
     except _Truncated:
         return f"its header or chunk table ends early ({size} bytes): the file is cut short"
+    except (struct.error, IndexError):         # an attribute shorter than its type
+        return "its header is damaged (an attribute shorter than its type)"
     except OSError as exc:
         return f"unreadable ({exc.strerror or exc})"
     return None

@@ -162,6 +162,23 @@ def test_files_mitsuba_writes_pass_whole_and_are_found_cut(quality, tmp_path):
         assert "cut short" in exrfile.problem(path)
 
 
+def test_a_damaged_header_or_chunk_table_is_one_line_never_an_exception(tmp_path):
+    """An attribute shorter than its type, and a data window whose chunk table could not
+    fit in the file (a flipped bit in its height), are named; nothing is allocated for a
+    table the file cannot hold."""
+    path = str(tmp_path / "h.exr")
+    write_by_hand(path, IMG)
+    data = open(path, "rb").read()
+    i = data.index(b"dataWindow\0box2i\0") + len(b"dataWindow\0box2i\0")
+    short = data[:i] + struct.pack("<i", 4) + data[i + 4:i + 8] + data[i + 20:]
+    open(path, "wb").write(short)
+    assert "header is damaged" in exrfile.problem(path)
+    tall = bytearray(data)
+    tall[i + 16:i + 20] = struct.pack("<i", 1 << 30)          # yMax
+    open(path, "wb").write(bytes(tall))
+    assert "does not fit in the file" in exrfile.problem(path)
+
+
 def test_a_file_that_is_not_an_exr_is_named_so(tmp_path):
     path = tmp_path / "x.exr"
     path.write_bytes(b"P6\n1 1\n255\n\0\0\0")
