@@ -124,8 +124,9 @@ def test_with_one_thread_every_exr_path_of_brdfkit_finishes(tmp_path):
 def test_mitsuba_itself_still_hangs_on_an_exr_write_with_one_thread(tmp_path):
     """Why the guard exists (Mitsuba 3.9.1): when this fails, Mitsuba has mended its
     EXR thread pool and :func:`brdfkit.threads.exr_safe` may go.  A 4 x 4 write takes
-    milliseconds; 5 s without an answer is the deadlock."""
-    finished, _ = _run_child(tmp_path, "bare", 5)
+    milliseconds (the clock starts after the child's imports); 2 s without an answer is
+    the deadlock."""
+    finished, _ = _run_child(tmp_path, "bare", 2)
     assert not finished
 
 
