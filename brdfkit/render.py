@@ -281,11 +281,20 @@ def read_exr(path):
         return np.array(mi.Bitmap(path), dtype=np.float32)[..., :3]
 
 
-def write_exr(path, image):
-    """Write ``image`` (H, W, C) to the EXR ``path`` atomically (:func:`read_exr`'s twin)."""
+def write_exr(path, image, small=False):
+    """Write ``image`` (H, W, C) to the EXR ``path`` atomically (:func:`read_exr`'s twin):
+    an RGB image uncompressed (:func:`brdfkit.exrfile.write_rgb`, 0.8 ms for 128 x 128
+    where Mitsuba's PIZ writer takes 15 ms), any other, or any with ``small`` (a file
+    that ships: about 0.7 times the size), through Mitsuba."""
+    image = np.asarray(image, np.float32)
+    if image.ndim == 3 and image.shape[2] == 3 and not small:
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as f:
+                exrfile.write_rgb(f, image)
+        return
     import mitsuba as mi
     with atomic_path(path) as tmp, exr_safe():
-        mi.Bitmap(np.asarray(image, np.float32)).write(tmp)
+        mi.Bitmap(image).write(tmp)
 
 
 def reference_key(scene, material, res, spp, seed=0, scene_params=None):

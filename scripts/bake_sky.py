@@ -22,7 +22,7 @@ def main(argv=None):
                                             "..", "scenes", "sky.exr")
     brdfkit.set_variant("llvm_ad_rgb")
     image = scenes.bake_environment("sunsky", WIDTH, SS)
-    write_exr(out, image)
+    write_exr(out, image, small=True)
     print(f"wrote {out}: {image.shape[1]} x {image.shape[0]}, {SS}^2 directions per pixel")
 
 

@@ -238,3 +238,33 @@ def test_the_render_command_on_a_cut_short_sky_exits_2_in_one_line(tmp_path):
     assert len(lines) == 1 and lines[0].startswith("brdfkit: error: --scene="), p.stderr
     assert "sky.exr" in lines[0] and "cut short" in lines[0] and not os.path.exists(
         tmp_path / "out")
+
+
+def _compression(path):
+    data = open(path, "rb").read(4096)
+    i = data.index(b"compression\0compression\0") + len(b"compression\0compression\0") + 4
+    return data[i]
+
+
+def test_write_exr_writes_rgb_uncompressed_and_mitsuba_reads_it_bit_for_bit(tmp_path):
+    """brdfkit's own writer (exrfile.write_rgb): every float32 value comes back,
+    infinities, NaN and negative zero included, and the file passes the check;
+    ``small=True`` and other channel counts go through Mitsuba's writer (PIZ)."""
+    import mitsuba as mi
+    from brdfkit.threads import exr_safe
+    img = (np.random.default_rng(5).random((33, 47, 3), np.float32) - 0.3) * 1e4
+    img[0, 0] = (np.inf, -np.inf, np.nan)
+    img[1, 1] = (-0.0, 1e-42, np.finfo(np.float32).max)
+    ours, piz, grey = (str(tmp_path / n) for n in ("ours.exr", "piz.exr", "grey.exr"))
+    write_exr(ours, img)
+    write_exr(piz, img, small=True)
+    write_exr(grey, img[..., :1])
+    assert _compression(ours) == 0 and _compression(piz) == 4 and _compression(grey) == 4
+    assert exrfile.problem(ours) is None
+    back = read_exr(ours)
+    assert back.dtype == np.float32
+    assert np.array_equal(back.view(np.uint32), img.view(np.uint32))
+    assert np.array_equal(read_exr(piz), back, equal_nan=True)
+    with exr_safe():
+        bmp = mi.Bitmap(ours)
+    assert bmp.pixel_format() == mi.Bitmap.PixelFormat.RGB and tuple(bmp.size()) == (47, 33)
