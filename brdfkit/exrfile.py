@@ -169,8 +169,26 @@ def problem(path):
     return None
 
 
-def _attr(name, kind, data):
+def attribute(name, kind, data):
+    """One header attribute: its name, type name, size and value bytes."""
     return name + b"\0" + kind + b"\0" + struct.pack("<i", len(data)) + data
+
+
+def header(w, h, extra=()):
+    """The header of a ``w`` x ``h`` uncompressed image of float32 B, G, R channels
+    (every attribute the format requires, then ``extra`` attributes), with its end."""
+    window = struct.pack("<4i", 0, 0, w - 1, h - 1)
+    chans = b"".join(n + b"\0" + struct.pack("<iB3xii", 2, 0, 1, 1)
+                     for n in (b"B", b"G", b"R")) + b"\0"
+    return b"".join([attribute(b"channels", b"chlist", chans),
+                     attribute(b"compression", b"compression", b"\0"),
+                     attribute(b"dataWindow", b"box2i", window),
+                     attribute(b"displayWindow", b"box2i", window),
+                     attribute(b"lineOrder", b"lineOrder", b"\0"),
+                     attribute(b"pixelAspectRatio", b"float", struct.pack("<f", 1.0)),
+                     attribute(b"screenWindowCenter", b"v2f", struct.pack("<2f", 0.0, 0.0)),
+                     attribute(b"screenWindowWidth", b"float", struct.pack("<f", 1.0)),
+                     *extra]) + b"\0"
 
 
 def write_rgb(f, image):
@@ -182,18 +200,7 @@ def write_rgb(f, image):
     h, w, c = img.shape
     if c != 3 or h < 1 or w < 1:
         raise ValueError(f"write_rgb takes an (H, W, 3) image, not {img.shape}")
-    window = struct.pack("<4i", 0, 0, w - 1, h - 1)
-    chans = b"".join(n + b"\0" + struct.pack("<iB3xii", 2, 0, 1, 1)
-                     for n in (b"B", b"G", b"R")) + b"\0"
-    head = MAGIC + struct.pack("<I", 2) + b"".join([
-        _attr(b"channels", b"chlist", chans),
-        _attr(b"compression", b"compression", b"\0"),
-        _attr(b"dataWindow", b"box2i", window),
-        _attr(b"displayWindow", b"box2i", window),
-        _attr(b"lineOrder", b"lineOrder", b"\0"),
-        _attr(b"pixelAspectRatio", b"float", struct.pack("<f", 1.0)),
-        _attr(b"screenWindowCenter", b"v2f", struct.pack("<2f", 0.0, 0.0)),
-        _attr(b"screenWindowWidth", b"float", struct.pack("<f", 1.0))]) + b"\0"
+    head = MAGIC + struct.pack("<I", 2) + header(w, h)
     line = 12 * w
     rows = np.empty((h, 8 + line), np.uint8)
     rows[:, :8] = np.stack([np.arange(h, dtype="<i4"), np.full(h, line, "<i4")],

@@ -2,7 +2,8 @@
 
 Mitsuba reads an EXR's chunks on nanothread workers and aborts the process (exit 134)
 in about half the runs when the file ends early (:mod:`brdfkit.exrfile`).  The files
-here are written by Mitsuba (PIZ, DWAB) and by hand from the OpenEXR file layout
+here are written by Mitsuba (PIZ, DWAB) and by hand (their headers by
+:func:`brdfkit.exrfile.header`, the rest here) from the OpenEXR file layout
 (https://openexr.com/en/latest/OpenEXRFileLayout.html: uncompressed scan lines; tiles at
 one level, mip-mapped and rip-mapped, both roundings; two parts).  Mitsuba reading each
 hand-written file back to its pixels shows the writer follows the layout OpenEXR reads,
@@ -23,23 +24,8 @@ from brdfkit.render import read_exr, write_exr
 from test_install_and_scenes import brdfkit_command
 
 
-def _attr(name, kind, data):
-    return name + b"\0" + kind + b"\0" + struct.pack("<i", len(data)) + data
-
-
-def _header(w, h, extra=()):
-    chans = b"".join(c + b"\0" + struct.pack("<iB3xii", 2, 0, 1, 1)
-                     for c in (b"B", b"G", b"R")) + b"\0"
-    window = struct.pack("<4i", 0, 0, w - 1, h - 1)
-    return b"".join([_attr(b"channels", b"chlist", chans),
-                     _attr(b"compression", b"compression", b"\0"),
-                     _attr(b"dataWindow", b"box2i", window),
-                     _attr(b"displayWindow", b"box2i", window),
-                     _attr(b"lineOrder", b"lineOrder", b"\0"),
-                     _attr(b"pixelAspectRatio", b"float", struct.pack("<f", 1)),
-                     _attr(b"screenWindowCenter", b"v2f", struct.pack("<2f", 0, 0)),
-                     _attr(b"screenWindowWidth", b"float", struct.pack("<f", 1)),
-                     *extra]) + b"\0"
+_attr, _header = exrfile.attribute, exrfile.header     # Mitsuba reading the files back
+                                                      # checks these too
 
 
 def _lines(img, y0, y1, x0, x1):
