@@ -136,8 +136,9 @@ def problem(path):
                 if not multipart:
                     break
             kinds = [a.get(b"type", (None, b""))[1].rstrip(b"\0") for a in parts]
-            counts = [_chunk_count(a, b"tiledimage" in k or (not multipart and flags & TILED))
-                      for a, k in zip(parts, kinds)]
+            tiled = [b"tiledimage" in k or (not multipart and bool(flags & TILED))
+                     for k in kinds]
+            counts = [_chunk_count(a, t) for a, t in zip(parts, tiled)]
             if any(c is None for c in counts) or flags & DEEP or any(b"deep" in k for k in kinds):
                 return None             # a layout this check does not know: Mitsuba decides
             total = sum(counts)
@@ -147,9 +148,8 @@ def problem(path):
             tables = [struct.unpack(f"<{c}Q", r.take(8 * c)) for c in counts]
             start = f.tell()
             index = 0
-            for offsets, kind in zip(tables, kinds):
-                tiled = b"tiledimage" in kind or (not multipart and flags & TILED)
-                head = (4 if multipart else 0) + (20 if tiled else 8)
+            for offsets, t in zip(tables, tiled):
+                head = (4 if multipart else 0) + (20 if t else 8)
                 for offset in offsets:
                     index += 1
                     if offset < start or offset + head > size:

@@ -132,9 +132,8 @@ def path_of(scene):
         or one naming a damaged file (:func:`brdfkit.inputs.damaged`).
     """
     path = _resolve(scene)
-    _parse(path)
-    with open(path, encoding="utf-8", errors="replace") as f:
-        bad = inputs.damaged(f.read(), inputs.search_dirs(path))
+    root = _parse(path)
+    bad = inputs.damaged(ET.tostring(root, encoding="unicode"), inputs.search_dirs(path))
     if bad:
         raise ParameterError("--scene", scene, f"a scene whose files are readable; "
                                                f"{bad[0]}: {bad[1]}")

@@ -20,7 +20,6 @@ from brdfkit.cli import main
 from brdfkit.render import render
 
 MIRROR = '{"type": "roughconductor", "distribution": "ggx", "alpha": 0.01}'
-BAKE_WIDTH, BAKE_SS = 512, 8     # scripts/bake_sky.py's
 ALPHA = 0.01          # family-wise significance of each statistical test
 
 
@@ -156,13 +155,14 @@ def test_the_shipped_sky_map_is_sunsky_baked_again():
     horizon, where sun_direction (-1, 1, 1) points), its lower half is black."""
     from brdfkit.render import read_exr
     shipped = read_exr(os.path.join(scenes.SCENE_DIR, "sky.exr"))
-    baked = scenes.bake_environment("sunsky", BAKE_WIDTH, BAKE_SS)
-    assert shipped.shape == baked.shape == (BAKE_WIDTH // 2, BAKE_WIDTH, 3)
+    baked = scenes.bake_environment("sunsky")          # scripts/bake_sky.py's settings
+    width = baked.shape[1]
+    assert shipped.shape == baked.shape == (width // 2, width, 3) == (256, 512, 3)
     np.testing.assert_allclose(shipped, baked, rtol=1e-4, atol=1e-6)
-    half = BAKE_WIDTH // 4
+    half = width // 4
     assert shipped[:half].min() > 0 and not shipped[half:].any()
     row = np.unravel_index(np.argmax(shipped.sum(-1)), shipped.shape[:2])[0]
-    elevation = 90 - (row + 0.5) * 180 / (BAKE_WIDTH // 2)
+    elevation = 90 - (row + 0.5) * 180 / (width // 2)
     assert abs(elevation - np.degrees(np.arcsin(1 / np.sqrt(3)))) < 1.0   # 35.3 degrees
 
 
@@ -171,7 +171,7 @@ def test_the_shipped_sky_map_is_sunsky_baked_again():
 def test_sky_renders_as_sunsky_does(material):
     """The baked sky lights a sphere as the analytic sunsky does: mean ΔE2000 over the
     sphere within 0.3 once the noise of both is removed, the mean radiance within 2 %
-    (docs/rendering.md measured 0.00-0.14 and 0.7-1.1 % over eight presets)."""
+    (docs/rendering.md measured 0.00-0.14 and 0.7-1.3 % over eight presets)."""
     from brdfkit import metrics
     m = materials.resolve(material)
     a, b = (render(s, m, spp=256, res=48, seed=k, progress=False, noise=True)
