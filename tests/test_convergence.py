@@ -6,11 +6,13 @@ import math
 import os
 import statistics
 
+import drjit as dr
 import pytest
 
 from brdfkit.cli import main
 from brdfkit.errors import ParameterError
 from brdfkit.materials import resolve
+from brdfkit import render
 from brdfkit.studies import convergence, cost
 
 SHARP = {"type": "phong", "exponent": 1000, "diffuse_reflectance": 0.1,
@@ -187,6 +189,38 @@ def test_cost_model_algebra():
     for spp in (683, 1459, 4099):
         r = cost.round_spp(spp, 64)
         assert r >= spp and pass_size(r, 64) >= 256
+
+
+def test_timed_renders_run_at_powers_of_two_and_compile_no_render_kernel_of_their_own(
+        monkeypatch):
+    # the power of two nearest by ratio: within sqrt(2) of the spp asked for
+    for spp in (1, 3, 90, 700, 730, 5000, 3e6):
+        t = cost.timing_spp(spp)
+        assert t & (t - 1) == 0 and 1 <= t <= render.MAX_SPP
+        assert t == render.MAX_SPP or 2 ** -0.5 <= t / max(spp, 1) <= 2 ** 0.5
+    # Mitsuba compiles one render kernel for every power-of-two pass: the timed renders
+    # (other powers of two) launch the render kernel of a render at 128 spp (the
+    # kernels each pass launched, as render() reads them)
+    launched = []
+
+    def record(history):
+        launched.extend((h.get("operation_count") or 0, str(h.get("hash"))) for h in history
+                        if h.get("type") == dr.KernelType.JIT)
+        return 0.0
+    monkeypatch.setattr(render, "_compile_ms", record)
+    mat = resolve("ggx-0.1")
+    render.render("point", mat, spp=128, res=32, progress=False)
+    big = max(ops for ops, _ in launched) // 2
+    kernels = {k for ops, k in launched if ops >= big}
+    launched.clear()
+    t = cost.seconds_per_spp("point", mat, res=32, min_seconds=0.02, repeats=2, seed=3)
+    assert t["spp"] & (t["spp"] - 1) == 0 and t["spp"] != 128
+    timed = {k for ops, k in launched if ops >= big}
+    assert len(kernels) == 1 and timed == kernels
+    # a render at another spp launches another kernel: the test can fail
+    launched.clear()
+    render.render("point", mat, spp=100, res=32, progress=False)
+    assert {k for ops, k in launched if ops >= big} - kernels
 
 
 # -- configuration, CLI and JSON -------------------------------------------------------

@@ -8,9 +8,14 @@ and gives a first estimate) picks the spp, then ``repeats`` renders are timed
 spp is reported with its spread (half the range).  :func:`seconds_per_spp_many`
 times several renders in rounds (the k-th repeat of each, then the next), so that
 a change of load on a shared machine does not fall on one of them alone.  The spp
-of a timed render is rounded (:func:`round_spp`) so that brdfkit's passes stay large: a prime spp
-would otherwise be rendered one sample per pass, and time the launches instead
-of the samples.
+of a timed render is a power of two (:func:`timing_spp`): it renders in passes of a
+power of two, for which Mitsuba compiles one render kernel whatever the power (its
+``SamplingIntegrator::render`` shifts the sample index by an opaque log2 of the pass's
+spp, and divides by an opaque spp otherwise: two kernels), so that the timed renders
+reuse the kernel of the study's other renders instead of compiling one each
+(:func:`round_spp` keeps the passes of other renders large: a prime spp would
+otherwise be rendered one sample per pass, and time the launches instead of the
+samples).
 
 **Noise.**  An unbiased estimator's relMSE against its own converged image falls as
 c / spp.  :func:`noise_constant` is c from measured (spp, relMSE) points, the
@@ -35,6 +40,8 @@ its own k; the approximation is the better buy until the **crossover** t* = (k_e
 0.3
 >>> round_spp(683, 64), round_spp(300, 64)     # 512 spp per pass at 64 x 64
 (768, 300)
+>>> timing_spp(700), timing_spp(730), timing_spp(0.3)
+(512, 1024, 1)
 """
 
 import math
@@ -43,6 +50,10 @@ import statistics
 from ..render import MAX_SPP, PASS_SAMPLES, render
 
 MIN_SECONDS = 0.25
+#: A timed render aims at this many ``min_seconds`` before its spp is rounded to the
+#: nearest power of two (by ratio): it then takes 0.99-1.98 ``min_seconds`` if the
+#: estimate holds.
+AIM = 1.4
 #: The default relMSE noise target of time-to-error figures.
 DEFAULT_TARGET = 1e-3
 
@@ -62,6 +73,12 @@ def round_spp(spp, res):
         return spp
     step = max(1, limit // 2)
     return int(min(MAX_SPP, -(-spp // step) * step))
+
+
+def timing_spp(spp):
+    """The power of two nearest to ``spp`` by ratio, in [1, MAX_SPP]: the spp of a
+    timed render (see the module docstring)."""
+    return int(min(MAX_SPP, 2 ** max(0, round(math.log2(max(float(spp), 1.0))))))
 
 
 def timed_renders(scene, material, spp, repeats, res=64, integrator=None, seed=0):
@@ -106,11 +123,12 @@ def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
     every job alike instead of on one.
 
     A job without an estimate gets one from a warm-up render of ``start_spp``.  In the
-    first round each job's spp aims at 1.3 x ``min_seconds`` from its estimate times the
-    median ratio measured / estimated of the jobs timed before it (short renders
-    overstate the cost per spp); a first render that falls short of ``min_seconds`` is
-    not kept and sets the spp again (at most 4 tries).  A job whose median then still
-    falls short is measured again, round and all, at more spp (at most 4 rounds).
+    first round each job's spp aims at :data:`AIM` x ``min_seconds`` from its estimate
+    times the median ratio measured / estimated of the jobs timed before it (short
+    renders overstate the cost per spp), rounded to a power of two (:func:`timing_spp`);
+    a first render that falls short of ``min_seconds`` is not kept and sets the spp
+    again, at least doubled (at most 4 tries).  A job whose median then still falls
+    short is measured again, round and all, at more spp (at most 4 rounds).
     Returns one timing dict (:func:`timing`) per job, or the exception its renders
     raised."""
     out = [None] * len(jobs)
@@ -126,14 +144,16 @@ def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
             est = max(first.seconds, 1e-6) / start_spp
         per[i] = est
 
-    def spp_for(i, per_spp):
-        return round_spp(max(start_spp, math.ceil(1.3 * min_seconds / max(per_spp, 1e-9))),
-                         jobs[i]["res"])
+    def spp_for(i, per_spp, short_of=0):
+        """The spp aiming at AIM x min_seconds; above ``short_of`` (the spp of a render
+        that fell short), at least twice that."""
+        aim = timing_spp(max(start_spp, AIM * min_seconds / max(per_spp, 1e-9)))
+        return min(MAX_SPP, max(aim, 2 * short_of))
 
-    todo, ratios = list(per), []
+    todo, ratios, short = list(per), [], {}
     for _ in range(4):                  # until the median takes min_seconds (or MAX_SPP)
-        spp = {i: spp_for(i, per[i] * (statistics.median(ratios) if ratios else 1.0))
-               for i in todo}
+        spp = {i: spp_for(i, per[i] * (statistics.median(ratios) if ratios else 1.0),
+                          short.get(i, 0)) for i in todo}
         runs = {i: [] for i in todo}
         for k in range(repeats):
             for i in todo:
@@ -142,9 +162,10 @@ def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
                 try:
                     for attempt in range(4 if k == 0 else 1):
                         r = _render(jobs[i], spp[i], jobs[i]["seed"] + 1 + k + 7 * attempt)
-                        if k > 0 or r.seconds >= min_seconds or spp[i] >= MAX_SPP:
+                        if k > 0 or r.seconds >= min_seconds or spp[i] >= MAX_SPP or \
+                                attempt == 3:
                             break
-                        spp[i] = spp_for(i, max(r.seconds, 1e-7) / spp[i])
+                        spp[i] = spp_for(i, max(r.seconds, 1e-7) / spp[i], spp[i])
                     if k == 0:
                         ratios.append(r.seconds / spp[i] / per[i])
                     runs[i].append(r)
@@ -158,7 +179,7 @@ def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
             if median >= min_seconds or spp[i] >= MAX_SPP:
                 out[i] = timing(runs[i])
             else:
-                per[i] = max(median, 1e-6) / spp[i]
+                per[i], short[i] = max(median, 1e-6) / spp[i], spp[i]
                 again.append(i)
         todo, ratios = again, []
         if not todo:
