@@ -202,6 +202,34 @@ def test_lobe_domain_maps_directions_back_to_their_cells():
     assert abs(np.array(jac).sum() * (np.pi / n) * (2 / n) - 4 * np.pi) < 1e-3
 
 
+def test_angles_between_float32_directions_are_accurate_at_small_angles():
+    """The refinement's angles (sphere._angle) of float32 unit vectors 1e-5 rad apart
+    are 1e-5 to float32 rounding; arccos of their dot product reads 0 or 3e-4."""
+    from brdfkit.validate import sphere
+    gen = np.random.default_rng(4)
+    a = gen.normal(size=(200, 3))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    t = np.cross(a, gen.normal(size=(200, 3)))
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    for angle in (1e-5, 1e-3, 1.0, 3.0):
+        b = np.cos(angle) * a + np.sin(angle) * t
+        a32, b32 = a.astype(np.float32).astype(float), b.astype(np.float32).astype(float)
+        assert np.abs(sphere._angle(a32, b32) - angle).max() < 3e-7
+
+
+def test_a_step_read_as_a_lobe_is_refined_to_float32_resolution_not_to_the_budget(llvm_rgb):
+    """Mitsuba's rough dielectric at 45 degrees: the pdf steps at the horizon, where the
+    lobe search finds "lobes" of half-width 1e-7 (its smallest delta).  The chi-square
+    cells' cubature refines around them to peaks.FLOAT32_RESOLVED and converges; it once
+    split boxes there until its budget (266,000 of 300,000 boxes), at the same p-value."""
+    bsdf = mi.load_dict({"type": "roughdielectric", "distribution": "beckmann",
+                         "alpha": 0.5, "int_ior": 1.5, "ext_ior": 1.0})
+    rows, _, cub, lobes = sampling.sampling_table([bsdf], [45.0], samples=200_000)
+    assert min(lb["half_width"] for lb in lobes[0]) < 1e-6        # the step, as a lobe
+    assert cub.converged.all() and cub.boxes < sampling.MAX_BOXES / 10
+    assert rows[0]["p_value"] > 1e-3
+
+
 def test_the_assertions_take_the_material_language_and_refuse_a_bad_tolerance():
     from brdfkit.errors import ParameterError
     from brdfkit.testing import assert_energy_conserving, assert_valid_bsdf

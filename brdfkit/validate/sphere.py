@@ -44,13 +44,16 @@ def _box_size(boxes):
 
 def _lobe_table(lobes):
     """(centres (R, L, 3), half-widths (R, L), L) of regions' lobes, padded with
-    infinite widths."""
+    infinite widths.  A half-width below :data:`peaks.FLOAT32_RESOLVED` counts as that:
+    boxes finer than float32 directions resolve measure the rounding (and a step, whose
+    "half-width" is the search's smallest delta, would be refined without end)."""
     most = max([len(x) for x in lobes] + [1])
     centre = np.zeros((len(lobes), most, 3))
     width = np.full((len(lobes), most), np.inf)
     for r, found in enumerate(lobes):
         for k, lb in enumerate(found):
-            centre[r, k], width[r, k] = lb["direction"], lb["half_width"]
+            centre[r, k] = lb["direction"]
+            width[r, k] = max(lb["half_width"], peaks.FLOAT32_RESOLVED)
     return centre, width, most
 
 
@@ -120,7 +123,13 @@ def _dot(a, b):
 
 
 def _angle(a, b):
-    return np.arccos(np.clip(_dot(a, b), -1.0, 1.0))
+    """Angles between rows of (..., 3) arrays, not necessarily of unit length, as
+    atan2(|a x b|, a . b): accurate at small angles, where arccos of the dot product of
+    float32 unit vectors reads 3e-4 rad for any angle below it."""
+    cx = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    cy = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    cz = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return np.arctan2(np.sqrt(cx * cx + cy * cy + cz * cz), _dot(a, b))
 
 
 def chart_refinement(lobes, forward):
