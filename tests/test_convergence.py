@@ -198,9 +198,10 @@ def test_timed_renders_run_at_powers_of_two_and_compile_no_render_kernel_of_thei
         t = cost.timing_spp(spp)
         assert t & (t - 1) == 0 and 1 <= t <= render.MAX_SPP
         assert t == render.MAX_SPP or 2 ** -0.5 <= t / max(spp, 1) <= 2 ** 0.5
-    # Mitsuba compiles one render kernel for every power-of-two pass: the timed renders
-    # (other powers of two) launch the render kernel of a render at 128 spp (the
-    # kernels each pass launched, as render() reads them)
+    # Mitsuba compiles one render kernel for every power-of-two pass (from 4 spp, where
+    # it starts to coalesce samples): the timed renders (at least start_spp = 8) launch
+    # the render kernel of a render at 4 spp (the kernels each pass launched, as
+    # render() reads them)
     launched = []
 
     def record(history):
@@ -209,12 +210,12 @@ def test_timed_renders_run_at_powers_of_two_and_compile_no_render_kernel_of_thei
         return 0.0
     monkeypatch.setattr(render, "_compile_ms", record)
     mat = resolve("ggx-0.1")
-    render.render("point", mat, spp=128, res=32, progress=False)
+    render.render("point", mat, spp=4, res=32, progress=False)
     big = max(ops for ops, _ in launched) // 2
     kernels = {k for ops, k in launched if ops >= big}
     launched.clear()
     t = cost.seconds_per_spp("point", mat, res=32, min_seconds=0.02, repeats=2, seed=3)
-    assert t["spp"] & (t["spp"] - 1) == 0 and t["spp"] != 128
+    assert t["spp"] & (t["spp"] - 1) == 0 and t["spp"] >= 8
     timed = {k for ops, k in launched if ops >= big}
     assert len(kernels) == 1 and timed == kernels
     # a render at another spp launches another kernel: the test can fail
