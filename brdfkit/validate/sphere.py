@@ -125,7 +125,7 @@ def _dot(a, b):
 def _angle(a, b):
     """Angles between rows of (..., 3) arrays, not necessarily of unit length, as
     atan2(|a x b|, a . b): accurate at small angles, where arccos of the dot product of
-    float32 unit vectors reads 3e-4 rad for any angle below it."""
+    float32 unit vectors resolves no angle below about 3e-4 rad (it reads 0 or 3e-4)."""
     cx = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     cy = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     cz = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
