@@ -9,10 +9,10 @@ import statistics
 import drjit as dr
 import pytest
 
+from brdfkit import render
 from brdfkit.cli import main
 from brdfkit.errors import ParameterError
 from brdfkit.materials import resolve
-from brdfkit import render
 from brdfkit.studies import convergence, cost
 
 SHARP = {"type": "phong", "exponent": 1000, "diffuse_reflectance": 0.1,

@@ -111,7 +111,8 @@ def test_the_command_on_a_folder_writes_json_figures_and_a_select_matrix(tables,
                                                                          capsys):
     rc = cli.main(["study", "measured", str(tables), "--model", "lambert", "--model", "ward",
                    "--scene", "point", "--res", "32", "--reference-spp", "128",
-                   "--min-seconds", "0.05", "--json", str(tmp_path / "m.json"), "--out", str(tmp_path / "figs")])
+                   "--min-seconds", "0.05", "--json", str(tmp_path / "m.json"),
+                   "--out", str(tmp_path / "figs")])
     assert rc == 0, capsys.readouterr()
     data = json.load(open(tmp_path / "m.json"))
     assert {f["model"] for f in data["fits"]} == {"lambert", "ward"}
