@@ -62,3 +62,24 @@ def test_boxes_split_on_demand_are_split_in_a_region_already_within_tolerance():
     assert alone.value[0] == pytest.approx([0.5, 1.5], rel=1e-12)
     assert alone.boxes == 1 + 12
     assert run([0]).boxes == 1
+
+
+def test_a_chart_mapped_per_axis_gives_the_points_own_numbers():
+    """sphere's integrand maps a box's 5 x 5 rule points from its 5 phi and 5 cos theta
+    values (peaks.chart_grid): the same directions as peaks.chart of the points, bit for
+    bit, and so the same integrals as an integrand without the grid."""
+    from brdfkit.validate import peaks, sphere
+    gen = np.random.default_rng(5)
+    xs, ys = gen.uniform(-np.pi, np.pi, (40, 5)), gen.uniform(-1.2, 1.2, (40, 5))
+    pts = np.stack([np.repeat(xs, 5, axis=1).ravel(), np.tile(ys, (1, 5)).ravel()], -1)
+    assert np.array_equal(peaks.chart_grid(xs, ys), peaks.chart(pts))
+
+    def lobe(owner, wo):
+        return np.exp(40 * (wo @ [0.3, 0.1, 0.949] - 1))[None] * (1 + owner)[None]
+    with_grid = sphere._ChartIntegrand(lobe)
+    plain = lambda p, own: with_grid(p, own)         # noqa: E731 (no grid method)
+    boxes, owner = sphere.initial_boxes(2, (-1.0, 1.0))
+    a = cubature.integrate(with_grid, boxes, owner, 2, tol_abs=1e-9, tol_rel=1e-7)
+    b = cubature.integrate(plain, boxes, owner, 2, tol_abs=1e-9, tol_rel=1e-7)
+    assert a.rounds > 3 and np.array_equal(a.value, b.value)
+    assert np.array_equal(a.error, b.error) and a.boxes == b.boxes

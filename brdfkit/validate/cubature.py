@@ -55,18 +55,30 @@ class Result:
 
 
 def _rule(func, boxes, owner):
-    """(integral (C, N), error (C, N), split axis (N,)) of each box."""
+    """(integral (C, N), error (C, N), split axis (N,)) of each box.
+
+    ``func`` may have a ``grid(xs, ys, owner)`` method taking each box's 5 x and 5 y
+    values (N, 5) instead of its 25 points (a chart that maps x and y apart, such as
+    :func:`.peaks.chart_grid`); it must return what ``func`` would for the points in the
+    order of ``_POINTS`` (x outer, y inner)."""
     centre = np.stack([(boxes[:, 0] + boxes[:, 1]) / 2, (boxes[:, 2] + boxes[:, 3]) / 2], -1)
     half = np.stack([(boxes[:, 1] - boxes[:, 0]) / 2, (boxes[:, 3] - boxes[:, 2]) / 2], -1)
     n = len(boxes)
-    # x and y apart: numpy broadcasts over a last axis of length 2 one pair at a time
-    # (five times slower than this; the same numbers)
-    pts = np.empty((n, len(_POINTS), 2))
-    for a in (0, 1):
-        np.multiply(_POINTS[:, a], half[:, a:a + 1], out=pts[:, :, a])
-        pts[:, :, a] += centre[:, a:a + 1]
-    pts = pts.reshape(-1, 2)
-    f = np.asarray(func(pts, np.repeat(owner, len(_POINTS))), dtype=np.float64)
+    own = np.repeat(owner, len(_POINTS))
+    grid = getattr(func, "grid", None)
+    if grid is not None:
+        # the same products and sums as the points below, per axis
+        f = grid(_OFF * half[:, 0:1] + centre[:, 0:1], _OFF * half[:, 1:2] + centre[:, 1:2],
+                 own)
+    else:
+        # x and y apart: numpy broadcasts over a last axis of length 2 one pair at a time
+        # (five times slower than this; the same numbers)
+        pts = np.empty((n, len(_POINTS), 2))
+        for a in (0, 1):
+            np.multiply(_POINTS[:, a], half[:, a:a + 1], out=pts[:, :, a])
+            pts[:, :, a] += centre[:, a:a + 1]
+        f = func(pts.reshape(-1, 2), own)
+    f = np.asarray(f, dtype=np.float64)
     f = f.reshape(f.shape[0], n, len(_POINTS))
     scale = half[:, 0] * half[:, 1]
     a, b = (f @ _A) * scale, (f @ _B) * scale

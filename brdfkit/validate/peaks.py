@@ -59,6 +59,20 @@ def chart(p):
     return np.stack([r * np.cos(p[:, 0]), r * np.sin(p[:, 0]), z], -1)
 
 
+def chart_grid(xs, ys):
+    """:func:`chart` of every point (xs[n, i], ys[n, j]) of each row's tensor grid, as
+    (N * I * J, 3) in the order n, i, j: the same numbers, with I + J sines, cosines
+    and roots per row instead of I * J (the cubature's 5 x 5 rule points of a box)."""
+    z = np.clip(ys, -1.0, 1.0)
+    r = np.sqrt(np.maximum(1 - z * z, 0.0))
+    c, s = np.cos(xs), np.sin(xs)
+    out = np.empty(xs.shape + ys.shape[1:] + (3,))
+    np.multiply(r[:, None, :], c[:, :, None], out=out[..., 0])
+    np.multiply(r[:, None, :], s[:, :, None], out=out[..., 1])
+    out[..., 2] = z[:, None, :]
+    return out.reshape(-1, 3)
+
+
 def _normalise(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 

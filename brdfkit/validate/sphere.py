@@ -106,14 +106,25 @@ def integrate(func, scalar, regions, z_range, seeds=None, tol_abs=5e-6, tol_rel=
     if lobes is None:
         lobes = peaks.find(scalar, regions, z_range, seeds)
     boxes, owner = initial_boxes(regions, z_range)
-
-    def integrand(p, own):
-        return func(own, peaks.chart(p))
-
-    res = cubature.integrate(integrand, boxes, owner, regions, tol_abs=tol_abs,
+    res = cubature.integrate(_ChartIntegrand(func), boxes, owner, regions, tol_abs=tol_abs,
                              tol_rel=tol_rel, force=lobe_refinement(lobes), **kwargs)
     error = res.error + FLOAT_FLOOR * np.abs(res.value) + 1e-9
     return res.value, error, lobes, res
+
+
+class _ChartIntegrand:
+    """``func(owner, wo)`` on the (phi, cos theta) chart, for :func:`cubature.integrate`:
+    a box's 25 rule points map from its 5 phi and 5 cos theta values
+    (:func:`peaks.chart_grid`, the same directions as :func:`peaks.chart`)."""
+
+    def __init__(self, func):
+        self.func = func
+
+    def __call__(self, p, own):
+        return self.func(own, peaks.chart(p))
+
+    def grid(self, xs, ys, own):
+        return self.func(own, peaks.chart_grid(xs, ys))
 
 
 def _dot(a, b):
