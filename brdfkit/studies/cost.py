@@ -144,7 +144,7 @@ def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
             est = max(first.seconds, 1e-6) / start_spp
         per[i] = est
 
-    def spp_for(i, per_spp, short_of=0):
+    def spp_for(per_spp, short_of=0):
         """The spp aiming at AIM x min_seconds; above ``short_of`` (the spp of a render
         that fell short), at least twice that."""
         aim = timing_spp(max(start_spp, AIM * min_seconds / max(per_spp, 1e-9)))
@@ -152,7 +152,7 @@ def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
 
     todo, ratios, short = list(per), [], {}
     for _ in range(4):                  # until the median takes min_seconds (or MAX_SPP)
-        spp = {i: spp_for(i, per[i] * (statistics.median(ratios) if ratios else 1.0),
+        spp = {i: spp_for(per[i] * (statistics.median(ratios) if ratios else 1.0),
                           short.get(i, 0)) for i in todo}
         runs = {i: [] for i in todo}
         for k in range(repeats):
@@ -165,7 +165,7 @@ def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
                         if k > 0 or r.seconds >= min_seconds or spp[i] >= MAX_SPP or \
                                 attempt == 3:
                             break
-                        spp[i] = spp_for(i, max(r.seconds, 1e-7) / spp[i], spp[i])
+                        spp[i] = spp_for(max(r.seconds, 1e-7) / spp[i], spp[i])
                     if k == 0:
                         ratios.append(r.seconds / spp[i] / per[i])
                     runs[i].append(r)
