@@ -9,7 +9,10 @@ version number says little about whether that works:
   min/max, which LLVM 15's x86 back end cannot select on *any* x86 CPU: the
   first kernel that uses ``dr.maximum`` aborts the process ("LLVM ERROR: Cannot
   select: ... fmaximum");
-* LLVM 16 and newer work (Debian 12 ships ``libllvm19``, the tested choice).
+* LLVM 16.0.6 (Debian 12's ``libllvm16``) aborts the same way (measured on AMD Zen 3
+  with AVX2, 2026-12-24: "Cannot select: f32 = fminimum"; x86's missing lowering of
+  these intrinsics is llvm/llvm-project#53353);
+* LLVM 19 works (Debian 12 ships ``libllvm19``, the tested choice).
 
 So a library is accepted only after a **probe**: a child process (an abort
 cannot take the caller down) loads it into Dr.Jit with a private, empty kernel
@@ -60,9 +63,9 @@ SEARCH_GLOBS = ("libLLVM*.so*", "libLLVM*.dylib", "/usr/lib/llvm-*/lib/libLLVM*.
 
 FIX = (
     "Install a usable libLLVM (Debian/Ubuntu: `apt-get install libllvm19`) or point "
-    f"{ENV_VAR} at one (LLVM 16 or newer), or use the CPU variant that needs no LLVM: "
-    "brdfkit.set_variant('scalar_rgb') / --variant scalar_rgb (about 40x slower for "
-    "the Python plugins, fine for debugging)."
+    f"{ENV_VAR} at one (LLVM 19 is tested; 15 and 16 abort), or use the CPU variant "
+    "that needs no LLVM: brdfkit.set_variant('scalar_rgb') / --variant scalar_rgb "
+    "(about 40x slower for the Python plugins, fine for debugging)."
 )
 
 PROBE_TIMEOUT = 120

@@ -20,7 +20,7 @@ from typing import Optional
 
 import numpy as np
 
-from . import exrfile, inputs, scenes
+from . import exrfile, inputs, scenes, wavefront
 from .errors import ParameterError
 from .io import atomic_path, atomic_write_json, code_digest
 from .threads import exr_safe, flushing_denormals
@@ -95,11 +95,13 @@ def pass_size(spp, res, height=None):
 MASK_RAYS = 4
 
 
-def material_mask(scene, n=MASK_RAYS):
+def material_mask(scene, n=MASK_RAYS, size=None):
     """The fraction (H, W) of each pixel of the scene's first sensor where the material
     under study is seen: n x n stratified rays per pixel through the sensor, a pixel
     counting the rays whose first hit is a shape whose BSDF is the scene's
     ``material`` (the object and, in ``interreflection``, the ground it lies on).
+    ``size`` (W, H) is the image's, by default the sensor's film's (a scene loaded at
+    :data:`brdfkit.wavefront.NOMINAL_RES` for another size is given that size).
 
     Comparisons are taken over these pixels (:mod:`brdfkit.metrics`): background,
     identical in both renders, would dilute every mean.  Read from Mitsuba's own ray
@@ -108,15 +110,17 @@ def material_mask(scene, n=MASK_RAYS):
     import drjit as dr
     import mitsuba as mi
     sensor = scene.sensors()[0]
-    w, h = (int(v) for v in sensor.film().crop_size())
+    w, h = size or (int(v) for v in sensor.film().crop_size())
     shapes = [s for s in scene.shapes()
               if s.bsdf() is not None and s.bsdf().id() == scenes.MATERIAL_ID]
     if not dr.is_jit_v(mi.Float):     # scalar variants (debug only): one ray per pixel
         return _material_mask_scalar(scene, sensor, w, h)
+    # the sizes opaque: one kernel per scene whatever the image's size
     idx = dr.arange(mi.UInt32, w * h * n * n)
-    pix, sub = idx // (n * n), idx % (n * n)
-    x = (mi.Float(pix % w) + (mi.Float(sub % n) + 0.5) / n) / w
-    y = (mi.Float(pix // w) + (mi.Float(sub // n) + 0.5) / n) / h
+    nn, n_, w_ = (dr.opaque(mi.UInt32, v) for v in (n * n, n, w))
+    pix, sub = idx // nn, idx % nn
+    x = (mi.Float(pix % w_) + (mi.Float(sub % n_) + 0.5) / n) * dr.opaque(mi.Float, 1 / w)
+    y = (mi.Float(pix // w_) + (mi.Float(sub // n_) + 0.5) / n) * dr.opaque(mi.Float, 1 / h)
     ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(x, y), mi.Point2f(0.5))
     si = scene.ray_intersect(ray)
     hit = mi.Bool(False)
@@ -146,6 +150,28 @@ def _compile_ms(history):
         if h.get("type") == dr.KernelType.JIT and not h.get("cache_hit", 0):
             total += h.get("codegen_time", 0.0) + h.get("backend_time", 0.0)
     return total
+
+
+#: Set (to anything) to render every pass with ``mi.render`` instead of
+#: :func:`brdfkit.wavefront.render_pass` (for comparisons and debugging).
+MI_RENDER_VAR = "BRDFKIT_MI_RENDER"
+
+
+def _load(scene, material, spp, res, scene_params, nominal=None):
+    """``(loaded scene, (width, height) or None)``: at
+    :data:`brdfkit.wavefront.NOMINAL_RES` with the image's size beside it when the
+    scene allows (:func:`brdfkit.wavefront.nominal_res`; ``nominal=False`` never),
+    else at ``res`` with None (the film's own size)."""
+    import drjit as dr
+    import mitsuba as mi
+    if nominal is None:
+        nominal = (dr.is_jit_v(mi.Float) and not os.environ.get(MI_RENDER_VAR)
+                   and wavefront.nominal_res(scenes.scene_xml(scene, material)))
+    loaded = scenes.load(scene, material, spp=spp,
+                         res=wavefront.NOMINAL_RES if nominal else res, **scene_params)
+    if not loaded.sensors():
+        raise ParameterError("--scene", str(scene), "a scene with a <sensor>")
+    return loaded, ((res, res) if nominal else None)
 
 
 #: Passes of a render whose noise is measured (``noise=True``): its variance is their
@@ -185,27 +211,34 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=N
     import mitsuba as mi
     check_settings(spp, res)
     # grey and coloured parameters alike as RGB: one render kernel for both (RGB variants)
-    loaded = scenes.load(scene, material.with_rgb_colours(), spp=spp, res=res, **scene_params)
-    if not loaded.sensors():
-        raise ParameterError("--scene", str(scene), "a scene with a <sensor>")
-    width, height = (int(n) for n in loaded.sensors()[0].film().crop_size())
+    mat = material.with_rgb_colours()
+    loaded, size = _load(scene, mat, spp, res, scene_params)
+    if integrator is None and loaded.integrator() is None:
+        integrator = DEFAULT_INTEGRATOR
+    integ = mi.load_dict(integrator) if integrator is not None else None
+    why_not = (f"{MI_RENDER_VAR} is set" if os.environ.get(MI_RENDER_VAR) else
+               wavefront.supported(loaded, integ or loaded.integrator()))
+    if why_not is not None and size is not None:     # loaded at the nominal size: reload
+        loaded, size = _load(scene, mat, spp, res, scene_params, nominal=False)
+    width, height = size or (int(n) for n in loaded.sensors()[0].film().crop_size())
     per_pass = pass_size(spp, width, height)
     if noise and spp // per_pass < NOISE_PASSES and spp >= NOISE_PASSES:
         per_pass = max(d for d in range(1, spp // NOISE_PASSES + 1) if spp % d == 0
                        and spp // d >= NOISE_PASSES)
     passes = spp // per_pass
-    if integrator is None and loaded.integrator() is None:
-        integrator = DEFAULT_INTEGRATOR
-    integ = mi.load_dict(integrator) if integrator is not None else None
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     dr.kernel_history()
     accum, squares, first, wall, compile_ms, bar = None, None, [], 0.0, 0.0, None
     try:
         for k in range(passes):
             t0 = time.perf_counter()
-            img = mi.render(loaded, seed=(int(seed) * 7919 + k) & 0xFFFFFFFF, spp=per_pass,
-                            integrator=integ)
-            img = np.array(img, dtype=np.float64)
+            pass_seed = (int(seed) * 7919 + k) & 0xFFFFFFFF
+            if why_not is None:
+                img = wavefront.render_pass(loaded, integ or loaded.integrator(), width,
+                                            height, per_pass, pass_seed)
+            else:
+                img = np.array(mi.render(loaded, seed=pass_seed, spp=per_pass,
+                                         integrator=integ), dtype=np.float64)
             wall += time.perf_counter() - t0
             compile_ms += _compile_ms(dr.kernel_history())
             accum = img if accum is None else accum + img
@@ -229,7 +262,7 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=N
     mean = accum / passes
     image = mean.astype(np.float32)
     compile_s = compile_ms / 1000.0
-    mask = material_mask(loaded)
+    mask = material_mask(loaded, size=(width, height))
     variance = noise_image = None
     if noise and passes >= 2:      # the passes' sample variance / passes
         variance = (np.maximum(squares / passes - mean * mean, 0.0)

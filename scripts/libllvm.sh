@@ -13,7 +13,7 @@ probe() { "$PY" -c "import sys, brdfkit.libllvm as m; sys.exit(m.main())"; }
 
 if probe; then exit 0; fi
 if [ -n "${DRJIT_LIBLLVM_PATH:-}" ]; then
-    echo "setup: DRJIT_LIBLLVM_PATH=$DRJIT_LIBLLVM_PATH fails; unset it or point it at LLVM 16+" >&2
+    echo "setup: DRJIT_LIBLLVM_PATH=$DRJIT_LIBLLVM_PATH fails; unset it or point it at LLVM 19 (15 and 16 abort)" >&2
     exit 1
 fi
 echo "setup: no libLLVM passes the probe; installing libllvm19"

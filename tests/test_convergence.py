@@ -201,7 +201,9 @@ def test_timed_renders_run_at_powers_of_two_and_compile_no_render_kernel_of_thei
     # Mitsuba compiles one render kernel for every power-of-two pass (from 4 spp, where
     # it starts to coalesce samples): the timed renders (at least start_spp = 8) launch
     # the render kernel of a render at 4 spp (the kernels each pass launched, as
-    # render() reads them)
+    # render() reads them).  Through mi.render, as for a scene brdfkit.wavefront does not
+    # render (its own passes launch one kernel for every spp: tests/test_wavefront.py)
+    monkeypatch.setenv(render.MI_RENDER_VAR, "1")
     launched = []
 
     def record(history):

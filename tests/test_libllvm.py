@@ -218,9 +218,10 @@ def test_setup_installs_libllvm19_when_only_14_and_15_are_there(tmp_path):
 def test_setup_installs_nothing_when_a_library_passes(tmp_path):
     if os.geteuid() != 0:
         pytest.skip("setup calls apt-get directly only as root")
-    passing = [(p, v) for p, v in _installed() if v and v >= 16]
+    # a library the real probe passes (19 here; Debian's 16.0.6 aborts as 15 does)
+    passing = [(p, v) for p, v in _installed() if v and v >= 16 and libllvm.probe(p)[0]]
     if not passing:
-        pytest.skip("no libLLVM 16+ on this machine")
+        pytest.skip("no libLLVM here passes the probe")
     versions = {passing[0][1]} | {v for _, v in _installed() if v in (14, 15)}
     r, apt = _setup_step(tmp_path, _link_libs(tmp_path, versions))
     assert r.returncode == 0, r.stdout + r.stderr
