@@ -113,15 +113,17 @@ def render_pass(scene, integrator, width, height, spp, seed):
     value = weight * value
     rgb = mi.spectrum_to_srgb(value, ray.wavelengths) if mi.is_spectral else mi.Color3f(value)
     # R, G, B and the box filter's weight per pixel in one packet scatter-add, as Mitsuba's
-    # ImageBlock puts them, in Dr.Jit's Expand mode (its choice for Mitsuba's: a copy of
-    # the buffer per thread, whose size is a literal of the kernel: so the buffer is of
-    # one size for every image up to NOMINAL_RES^2 pixels).  Dr.Jit's Local mode has no
-    # such literal but lost NaN samples (docs/rendering.md); Direct is 10-15 % slower.
+    # ImageBlock puts them.  Up to NOMINAL_RES^2 pixels in Dr.Jit's Expand mode (its own
+    # choice for such a buffer on the LLVM backend: a copy per thread, whose size is a
+    # literal of the kernel), into a buffer of that one size for every image; a larger
+    # image in Dr.Jit's choice (Expand's copies would take size x cores).  Dr.Jit's Local
+    # mode has no such literal but lost NaN samples (docs/rendering.md); Direct is 10-15 %
+    # slower.  Backends other than LLVM take Expand as Auto.
     pixels = width * height
-    size = max(NOMINAL_RES ** 2, 1 << (pixels - 1).bit_length())
-    total = dr.zeros(mi.Float, size * 4)
+    small = pixels <= NOMINAL_RES ** 2
+    total = dr.zeros(mi.Float, (NOMINAL_RES ** 2 if small else pixels) * 4)
     dr.scatter_reduce(dr.ReduceOp.Add, total, mi.Vector4f(rgb[0], rgb[1], rgb[2], 1.0), pixel,
-                      mode=dr.ReduceMode.Expand)
+                      mode=dr.ReduceMode.Expand if small else dr.ReduceMode.Auto)
     dr.eval(total)
     out = np.array(total, dtype=np.float64)[:pixels * 4].reshape(height, width, 4)
     weight = out[..., 3:]

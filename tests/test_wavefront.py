@@ -29,6 +29,7 @@ def _same_samples(a, b):
     ("studio", "ggx-0.1", 16, 32),          # a Mitsuba built-in, a power-of-two spp
     ("sky", "phong-normalized", 7, 24),     # brdfkit's plugin, an environment map
     ("interreflection", "orennayar-0.3", 12, 40),   # the ground: two bounces
+    ("point", "lambert", 2, 136),           # more pixels than the one-size buffer holds
 ])
 def test_the_image_is_mitsubas_own_to_float_rounding(monkeypatch, scene, name, spp, res):
     ours, theirs = _both(monkeypatch, scene, materials.resolve(name), spp=spp, res=res,
