@@ -493,3 +493,18 @@ def test_fit_image_errors_are_given_with_the_noise_removed_too():
     assert f["image_error_noise_free"] == pytest.approx(
         delta_e_without_noise(f["image_error"], f["image_error_floor"]))
     assert f["image_error_noise_free"] < f["image_error"]
+
+
+def test_an_optimiser_failure_is_said_in_words():
+    """SciPy 1.17's L-BFGS-B reports a failed line search as "ABNORMAL: " alone: the
+    reason says what happened, never an empty message in parentheses."""
+    from types import SimpleNamespace
+    from brdfkit.studies.fit_brdf import not_converged_reason
+    res = SimpleNamespace(fun=0.1, x=np.array([0.5]), nit=4, success=False,
+                          message="ABNORMAL: ")
+    why = not_converged_reason(res, np.array([0.2]), 1.0)
+    assert "line search" in why and "ABNORMAL" not in why and ": )" not in why
+    res.message = "STOP: TOTAL NO. OF ITERATIONS REACHED LIMIT"
+    assert "TOTAL NO. OF ITERATIONS" in not_converged_reason(res, np.array([0.2]), 1.0)
+    res.success = True
+    assert not_converged_reason(res, np.array([0.2]), 1.0) is None

@@ -383,7 +383,10 @@ def not_converged_reason(res, x0, norm, model="fitted"):
     if not np.isfinite(res.fun) or not np.isfinite(res.x).all():
         return "the loss is not finite"
     if not res.success:
-        return f"the optimiser stopped without converging ({res.message})"
+        msg = str(res.message).strip().rstrip(":").strip()
+        if msg.upper().startswith("ABNORMAL"):     # SciPy 1.17 says "ABNORMAL: " alone
+            msg = "L-BFGS-B's line search found no lower loss"
+        return f"the optimiser stopped without converging ({msg})"
     if int(res.nit) == 0 or np.allclose(res.x, x0, rtol=0, atol=1e-12):
         return "the optimiser did not move from its starting guess"
     if res.fun >= MAX_RELATIVE_LOSS:
