@@ -126,5 +126,5 @@ def render_pass(scene, integrator, width, height, spp, seed):
                       mode=dr.ReduceMode.Expand if small else dr.ReduceMode.Auto)
     dr.eval(total)
     out = np.array(total, dtype=np.float64)[:pixels * 4].reshape(height, width, 4)
-    weight = out[..., 3:]
-    return np.divide(out[..., :3], weight, out=np.zeros_like(out[..., :3]), where=weight > 0)
+    count = out[..., 3:]        # the samples' box-filter weights: spp in every pixel
+    return np.divide(out[..., :3], count, out=np.zeros_like(out[..., :3]), where=count > 0)
