@@ -216,16 +216,17 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=N
     if integrator is None and loaded.integrator() is None:
         integrator = DEFAULT_INTEGRATOR
     integ = mi.load_dict(integrator) if integrator is not None else None
-    why_not = (f"{MI_RENDER_VAR} is set" if os.environ.get(MI_RENDER_VAR) else
-               wavefront.supported(loaded, integ or loaded.integrator()))
-    if why_not is not None and size is not None:     # loaded at the nominal size: reload
-        loaded, size = _load(scene, mat, spp, res, scene_params, nominal=False)
+    # the nominal load's size is the image's (a square $res film): the same passes
     width, height = size or (int(n) for n in loaded.sensors()[0].film().crop_size())
     per_pass = pass_size(spp, width, height)
     if noise and spp // per_pass < NOISE_PASSES and spp >= NOISE_PASSES:
         per_pass = max(d for d in range(1, spp // NOISE_PASSES + 1) if spp % d == 0
                        and spp // d >= NOISE_PASSES)
     passes = spp // per_pass
+    why_not = (f"{MI_RENDER_VAR} is set" if os.environ.get(MI_RENDER_VAR) else
+               wavefront.supported(loaded, integ or loaded.integrator(), per_pass))
+    if why_not is not None and size is not None:     # loaded at the nominal size: reload
+        loaded, size = _load(scene, mat, spp, res, scene_params, nominal=False)
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     dr.kernel_history()
     accum, squares, first, wall, compile_ms, bar = None, None, [], 0.0, 0.0, None

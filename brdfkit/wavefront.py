@@ -27,7 +27,8 @@ that the camera's literals are the same for every size; the image-plane position
 normalised, so the camera's rays are the same as at the image's own size, and ray
 differentials are rescaled to the image's pixel (and, as Mitsuba does, by
 1 / sqrt(spp)).  The image equals ``mi.render``'s to float rounding
-(``tests/test_wavefront.py``), and one kernel serves every size and spp.
+(``tests/test_wavefront.py``), and one kernel serves every size up to
+:data:`NOMINAL_RES` squared and every spp.
 """
 
 import re
@@ -55,16 +56,18 @@ def nominal_res(scene_text):
     """
     uses = re.findall(r"\$res\b", scene_text)
     films = re.findall(r"<film\b.*?</film>", scene_text, re.S)
-    if len(uses) != 2 or len(films) != 1:
+    if len(uses) != 2 or len(films) != 1 or "crop_" in films[0]:
         return False
     film = films[0]
     return all(re.search(rf'<integer\s+name="{k}"\s+value="\$res"\s*/>', film)
                for k in ("width", "height"))
 
 
-def supported(scene, integrator):
-    """None when :func:`render_pass` renders this scene with this integrator as
-    ``mi.render`` would, else why not (``mi.render`` is used then)."""
+def supported(scene, integrator, spp):
+    """None when :func:`render_pass` renders this scene with this integrator at ``spp``
+    samples per pixel per pass as ``mi.render`` would, else why not (``mi.render`` is
+    used then).  A sampler that rounds the sample count (``stratified`` to a square,
+    ``ldsampler`` to a power of two) renders another spp in ``mi.render``: refused."""
     import drjit as dr
     import mitsuba as mi
     if not dr.is_jit_v(mi.Float) or mi.is_polarized or not (mi.is_rgb or mi.is_spectral):
@@ -79,14 +82,25 @@ def supported(scene, integrator):
     if (film.class_name() != "HDRFilm" or "pixel_format = rgb," not in str(film)
             or film.base_channels_count() != 3 or not film.rfilter().is_box_filter()
             or film.sample_border() or any(int(v) for v in film.crop_offset())
+            or list(film.crop_size()) != list(film.size())
             or film.flags() & (mi.FilmFlags.Alpha | mi.FilmFlags.Special)):
-        return "film other than an RGB hdrfilm with a box filter"
+        return "film other than an uncropped RGB hdrfilm with a box filter"
+    sampler = sensors[0].sampler()
+    sampler.set_sample_count(spp)
+    if sampler.sample_count() != spp:
+        return f"sampler {sampler.class_name()} renders {sampler.sample_count()} spp for {spp}"
     return None
 
 
 def render_pass(scene, integrator, width, height, spp, seed):
     """One pass of ``spp`` samples per pixel of a ``width`` x ``height`` image; the
     image (height, width, 3) as float64, the mean of each pixel's samples."""
+    import drjit as dr
+    with dr.suspend_grad():             # as mi.render does for a plain render
+        return _render_pass(scene, integrator, width, height, spp, seed)
+
+
+def _render_pass(scene, integrator, width, height, spp, seed):
     import drjit as dr
     import mitsuba as mi
     sensor = scene.sensors()[0]
@@ -125,6 +139,7 @@ def render_pass(scene, integrator, width, height, spp, seed):
     dr.scatter_reduce(dr.ReduceOp.Add, total, mi.Vector4f(rgb[0], rgb[1], rgb[2], 1.0), pixel,
                       mode=dr.ReduceMode.Expand if small else dr.ReduceMode.Auto)
     dr.eval(total)
+    sampler.seed(0, 1)              # let go of the pass's sampler state, as mi.render does
     out = np.array(total, dtype=np.float64)[:pixels * 4].reshape(height, width, 4)
     count = out[..., 3:]        # the samples' box-filter weights: spp in every pixel
     return np.divide(out[..., :3], count, out=np.zeros_like(out[..., :3]), where=count > 0)

@@ -364,3 +364,23 @@ def test_a_fitted_material_table_is_the_model_fitted_to_its_reference():
         check_spec({**BASE, "materials": [{"fit": "lambert", "to": "ggx-0.1"}]})
     with pytest.raises(ParameterError, match="a BSDF with a lobe"):
         check_spec({**BASE, "materials": [{"fit": "phong", "to": '{"type": "conductor"}'}]})
+
+
+def test_a_spec_without_studies_runs_none_and_names_from_its_own_materials():
+    """The README's example spec (its plugin and measured reference left out) has no
+    ``studies``: it runs none, rather than the default report's tables, which name
+    materials it does not have (``studies.fit.image_references``: gold-ggx-0.2).
+    Named studies choose their materials from the spec's own."""
+    readme = {"name": "sharp-lobes",
+              "materials": ["phong-normalized", {"name": "phong-500",
+                                                 "bsdf": {"type": "phong", "exponent": 500}},
+                            "ggx-0.1"],
+              "scenes": ["point", "furnace"],
+              "pairs": {"models": ["lambert", "phong", "ward"], "references": ["ggx-0.1"]},
+              "references": {"phong-500": "ggx-0.1"}}
+    spec = check_spec(readme)
+    assert not spec["studies"] and len(spec["pairs"]["models"]) == 3
+    named = check_spec({**readme, "studies": ["fit", "select"]})
+    assert set(named["studies"]) == {"fit", "select"}
+    # the shipped default keeps its four studies
+    assert set(load_spec(None)["studies"]) == {"convergence", "stability", "fit", "select"}

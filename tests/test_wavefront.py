@@ -106,9 +106,9 @@ def test_what_it_does_not_render_goes_to_mitsuba(monkeypatch, tmp_path):
     path = tmp_path / "gauss.xml"
     path.write_text(text)
     loaded = scenes.load(str(path), materials.resolve("lambert"), spp=4, res=16)
-    assert "film" in wavefront.supported(loaded, loaded.integrator())
+    assert "film" in wavefront.supported(loaded, loaded.integrator(), 4)
     assert "integrator" in wavefront.supported(
-        loaded, mi.load_dict({"type": "aov", "aovs": "dd.y:depth"}))
+        loaded, mi.load_dict({"type": "aov", "aovs": "dd.y:depth"}), 4)
     calls = []
     real = mi.render
     monkeypatch.setattr(mi, "render", lambda *a, **k: calls.append(1) or real(*a, **k))
@@ -171,3 +171,25 @@ def test_a_nan_sample_makes_its_pixel_nan_as_in_mitsuba(monkeypatch, tmp_path):
     np.testing.assert_array_equal(bad, ~np.isfinite(theirs.image).all(-1))
     _same_samples(np.where(bad[..., None], 0, ours.image),
                   np.where(bad[..., None], 0, theirs.image))
+
+
+@pytest.mark.parametrize("edit, why", [
+    # a stratified sampler rounds 2 spp up to 4 in mi.render: another image
+    (lambda t: t.replace('type="independent"', 'type="stratified"'), "sampler"),
+    # a crop window of a $res film: the nominal size would crop another part
+    (lambda t: t.replace('<rfilter type="box" />', '<rfilter type="box" /><integer '
+                         'name="crop_width" value="12" /><integer name="crop_height" '
+                         'value="12" />'), "film"),
+])
+def test_samplers_that_round_and_cropped_films_render_through_mitsuba(monkeypatch, tmp_path,
+                                                                      edit, why):
+    """Found by an independent review: both gave images other than mi.render's."""
+    text = edit(scenes.scene_xml("point"))
+    assert text != scenes.scene_xml("point")
+    path = tmp_path / "scene.xml"
+    path.write_text(text)
+    loaded = scenes.load(str(path), materials.resolve("lambert"), spp=2, res=16)
+    assert why in wavefront.supported(loaded, loaded.integrator(), 2)
+    ours, theirs = _both(monkeypatch, str(path), materials.resolve("lambert"), spp=2,
+                         res=16, seed=3)
+    np.testing.assert_array_equal(ours.image, theirs.image)

@@ -59,7 +59,8 @@ nothing).
 
 ``studies`` is a list of study names (:data:`brdfkit.studies.NAMES`: convergence,
 stability, fit, select), each run with the report's defaults, or a table of tables,
-one per study to run, holding its settings::
+one per study to run, holding its settings.  A spec without ``studies`` runs none:
+the shipped tables are the default report's and name its materials (as ``[pairs]``)::
 
     [studies.select]
     scenes = ["point", "furnace"]
@@ -201,6 +202,8 @@ def check_spec(user, text="", default_name="report", base_dir=None, extra_plugin
             spec[key] = user[key]
     if "pairs" not in user:                # the shipped pairs are the default report's
         spec["pairs"]["models"] = []
+    if "studies" not in user:              # so are its study tables (they name its materials)
+        spec["studies"] = []
     for table in ("render", "tolerances", "pairs"):
         extra = user.get(table, {})
         if not isinstance(extra, dict):
