@@ -157,16 +157,15 @@ def _compile_ms(history):
 MI_RENDER_VAR = "BRDFKIT_MI_RENDER"
 
 
-def _load(scene, material, spp, res, scene_params, nominal=None):
-    """``(loaded scene, (width, height) or None)``: at
-    :data:`brdfkit.wavefront.NOMINAL_RES` with the image's size beside it when the
-    scene allows (:func:`brdfkit.wavefront.nominal_res`; ``nominal=False`` never),
-    else at ``res`` with None (the film's own size)."""
+def _load(scene, material, spp, res, scene_params, nominal):
+    """``(loaded scene, (width, height) or None)``: with ``nominal``, at
+    :data:`brdfkit.wavefront.NOMINAL_RES` with the image's size beside it where the
+    variant and scene allow (:func:`brdfkit.wavefront.nominal_res`), else at ``res``
+    with None (the film's own size)."""
     import drjit as dr
     import mitsuba as mi
-    if nominal is None:
-        nominal = (dr.is_jit_v(mi.Float) and not os.environ.get(MI_RENDER_VAR)
-                   and wavefront.nominal_res(scenes.scene_xml(scene, material)))
+    nominal = (nominal and dr.is_jit_v(mi.Float)
+               and wavefront.nominal_res(scenes.scene_xml(scene, material)))
     loaded = scenes.load(scene, material, spp=spp,
                          res=wavefront.NOMINAL_RES if nominal else res, **scene_params)
     if not loaded.sensors():
@@ -212,7 +211,8 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=N
     check_settings(spp, res)
     # grey and coloured parameters alike as RGB: one render kernel for both (RGB variants)
     mat = material.with_rgb_colours()
-    loaded, size = _load(scene, mat, spp, res, scene_params)
+    forced = os.environ.get(MI_RENDER_VAR)
+    loaded, size = _load(scene, mat, spp, res, scene_params, nominal=not forced)
     if integrator is None and loaded.integrator() is None:
         integrator = DEFAULT_INTEGRATOR
     integ = mi.load_dict(integrator) if integrator is not None else None
@@ -223,7 +223,7 @@ def render(scene, material, spp=64, res=128, seed=0, progress=True, integrator=N
         per_pass = max(d for d in range(1, spp // NOISE_PASSES + 1) if spp % d == 0
                        and spp // d >= NOISE_PASSES)
     passes = spp // per_pass
-    why_not = (f"{MI_RENDER_VAR} is set" if os.environ.get(MI_RENDER_VAR) else
+    why_not = (f"{MI_RENDER_VAR} is set" if forced else
                wavefront.supported(loaded, integ or loaded.integrator(), per_pass))
     if why_not is not None and size is not None:     # loaded at the nominal size: reload
         loaded, size = _load(scene, mat, spp, res, scene_params, nominal=False)

@@ -6,7 +6,6 @@ import math
 import os
 import statistics
 
-import drjit as dr
 import pytest
 
 from brdfkit import render
@@ -192,7 +191,7 @@ def test_cost_model_algebra():
 
 
 def test_timed_renders_run_at_powers_of_two_and_compile_no_render_kernel_of_their_own(
-        monkeypatch):
+        monkeypatch, launched_kernels):
     # the power of two nearest by ratio: within sqrt(2) of the spp asked for
     for spp in (1, 3, 90, 700, 730, 5000, 3e6):
         t = cost.timing_spp(spp)
@@ -204,13 +203,7 @@ def test_timed_renders_run_at_powers_of_two_and_compile_no_render_kernel_of_thei
     # render() reads them).  Through mi.render, as for a scene brdfkit.wavefront does not
     # render (its own passes launch one kernel for every spp: tests/test_wavefront.py)
     monkeypatch.setenv(render.MI_RENDER_VAR, "1")
-    launched = []
-
-    def record(history):
-        launched.extend((h.get("operation_count") or 0, str(h.get("hash"))) for h in history
-                        if h.get("type") == dr.KernelType.JIT)
-        return 0.0
-    monkeypatch.setattr(render, "_compile_ms", record)
+    launched = launched_kernels
     mat = resolve("ggx-0.1")
     render.render("point", mat, spp=4, res=32, progress=False)
     big = max(ops for ops, _ in launched) // 2

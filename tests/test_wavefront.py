@@ -52,21 +52,8 @@ def test_spectral_and_a_direct_integrator_too(monkeypatch):
     _same_samples(ours.image, theirs.image)
 
 
-def _launched(monkeypatch):
-    """The (operation count, hash) of every JIT kernel each render pass launches."""
-    import drjit as dr
-    launched = []
-
-    def record(history):
-        launched.extend((h.get("operation_count") or 0, str(h.get("hash")))
-                        for h in history if h.get("type") == dr.KernelType.JIT)
-        return 0.0
-    monkeypatch.setattr(render, "_compile_ms", record)
-    return launched
-
-
-def test_one_render_kernel_for_every_image_size_and_spp(monkeypatch):
-    launched = _launched(monkeypatch)
+def test_one_render_kernel_for_every_image_size_and_spp(monkeypatch, launched_kernels):
+    launched = launched_kernels
     mat = materials.resolve("ggx-0.3")
     render.render("point", mat, spp=4, res=32, progress=False)
     big = max(ops for ops, _ in launched) // 2
