@@ -216,6 +216,34 @@ def test_the_page_draws_the_matrix_and_the_cells_candidates():
     assert "select-cost-error.png" in html
 
 
+@pytest.mark.slow
+def test_the_figure_holds_every_candidate_in_its_legend_and_is_drawn_once(tmp_path,
+                                                                          monkeypatch):
+    """The legend of the whole figure is held by an axes, so that the PNG is written from
+    one draw (brdfkit.plots.save; a figure legend takes matplotlib's two-draw tight box)."""
+    import matplotlib.figure
+    from PIL import Image
+    from brdfkit import plots
+    row = {"model": "lambert", "error": 0.5, "seconds": 0.002}
+    scenes = ["point", "studio", "sky", "interreflection", "furnace"]   # the default report's
+    data = {"references": ["r"], "scenes": scenes, "tolerance": 2.0, "target": 1e-3,
+            "res": 32,
+            "matrix": [{"reference": "r", "scene": s, "recommended": row,
+                        "candidates": [row, {"model": "m", "error": 9.0, "seconds": None}]}
+                       for s in scenes]}
+    legends, draws = [], []
+    save, draw = plots.save, matplotlib.figure.Figure.draw
+    monkeypatch.setattr(plots, "save", lambda fig, path: (
+        legends.extend(t.get_text() for ax in fig.axes if ax.get_legend()
+                       for t in ax.get_legend().get_texts()), save(fig, path))[1])
+    monkeypatch.setattr(matplotlib.figure.Figure, "draw",
+                        lambda self, r: (draws.append(1), draw(self, r))[1])
+    files = select.figures(data, str(tmp_path))
+    assert sorted(legends) == ["lambert", "m"] and len(draws) == 1, draws
+    png = np.asarray(Image.open(tmp_path / files["cost_error"]).convert("L"))
+    assert (png[-15:] < 128).any()          # the legend's markers and text, under the axes
+
+
 def test_a_fit_that_did_not_converge_or_sits_at_a_bound_is_never_recommended():
     from brdfkit.studies import select as sel
     from brdfkit.studies.fit_brdf import at_bound

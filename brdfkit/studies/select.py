@@ -683,8 +683,12 @@ def figures(data, out, prefix="select"):
             ax.xaxis.set_minor_formatter(NullFormatter())
             ax.tick_params(which="both", labelsize=6)
     rows = math.ceil(len(handles) / 6)
-    fig.legend(list(handles.values()), list(handles), loc="lower center", fontsize=6,
-               ncol=min(6, len(handles)), frameon=False)
+    # the legend of the whole figure, held by an axes (placed in figure coordinates):
+    # :func:`brdfkit.plots.save` then writes the figure from one draw, not two
+    axes[0][0].legend(list(handles.values()), list(handles), loc="lower center",
+                      bbox_to_anchor=(0, -0.15 / (0.5 + 1.75 * nr), 1, 1),
+                      bbox_transform=fig.transFigure,
+                      fontsize=6, ncol=min(6, len(handles)), frameon=False)
     fig.suptitle(f"cost against error: dashed, tolerance ΔE {data['tolerance']:g}; ringed, "
                  f"recommended; hollow at the right edge, beyond the tolerance and not timed "
                  f"(target relMSE {data['target']:g}, {data['res']}² pixels)", fontsize=7)
