@@ -23,10 +23,6 @@ BSDF calls (how fast the check evaluates); the rate over the whole check's wall
 time is printed too, and is lower by the check's own work (chi-square histograms
 and pdf tabulation, domain maps, reductions).
 
-Each whole check's time is printed as measured and at the standard machine's reference
-speed (:mod:`machine_speed`: a fixed probe timed before and after each material), and
-the budgets judged on both.
-
 Usage: python benchmarks/check_speed.py [MATERIAL ...] [--runs N]
 (default materials: phong-normalized ggx-0.1 beckmann-0.1 roughplastic roughdielectric)
 """
@@ -39,7 +35,6 @@ import time
 import numpy as np
 
 import brdfkit
-import machine_speed
 from brdfkit.check import check_material
 from brdfkit.materials import resolve
 
@@ -100,19 +95,8 @@ def main(argv=None):
     ap.add_argument("--variant", default="llvm_ad_rgb")
     args = ap.parse_args(argv)
     brdfkit.set_variant(args.variant)
-    probes = [machine_speed.probe()]
-    print(machine_speed.describe(probes[0]))
     for name in args.materials:
-        lines, wall, budget = measure(name, args)
-        probes.append(machine_speed.probe())
-        at_ref = machine_speed.at_reference(wall, probes[-2:])
-        lines.insert(1, f"  whole check            {wall:6.2f} s   (target <= {budget:g} s: "
-                        f"{'met' if wall <= budget else 'MISSED'})")
-        lines.insert(2, f"  at the reference speed {at_ref:6.2f} s   (target <= {budget:g} s: "
-                        f"{'met' if at_ref <= budget else 'MISSED'}; the machine at "
-                        f"{statistics.fmean(p['speed'] for p in probes[-2:]):.2f}x it)")
-        print("\n".join(lines))
-    print(machine_speed.describe(probes[-1]))
+        measure(name, args)
     return 0
 
 
@@ -134,21 +118,23 @@ def measure(name, args):
     transmissive = bool(bsdf.m_flags & int(mi.BSDFFlags.Transmission))
     bare = bare_rate(bsdf)
     wall, rw, rq = (statistics.median(x) for x in (walls, rates_wall, rates_query))
-    lines = [f"material {name}, variant {args.variant}, {args.runs} runs (median), "
-             f"verdict={rec['verdict']}"]
+    print(f"material {name}, variant {args.variant}, {args.runs} runs (median), "
+          f"verdict={rec['verdict']}")
     budget = 1.0 if transmissive else 0.5
+    target = f"target <= {budget:g} s: {'met' if wall <= budget else 'MISSED'}"
+    print(f"  whole check            {wall:6.2f} s   ({target})")
     chi2 = mitsuba_chi2_seconds(mat.spec, args.runs)
     if chi2:
-        lines.append(f"  mitsuba.chi2, 3 angles {chi2:6.2f} s   (one law; whole check / chi2 = "
-                     f"{wall / chi2:.1f}, target about 3)")
-    lines += [f"  queries per check      {query.STATS['queries'] / 1e6:6.1f} M",
-              f"  rate over the check    {rw / 1e6:6.2f} M/s",
-              f"  rate inside queries    {rq / 1e6:6.2f} M/s",
-              f"  bare eval loop         {bare / 1e6:6.2f} M/s",
-              f"  bare / inside ratio    {bare / rq:6.2f}   (target <= 2: "
-              f"{'met' if bare / rq <= 2 else 'MISSED'})",
-              f"  bare / whole ratio     {bare / rw:6.2f}   (the check's own work included)"]
-    return lines, wall, budget
+        print(f"  mitsuba.chi2, 3 angles {chi2:6.2f} s   (one law; whole check / chi2 = "
+              f"{wall / chi2:.1f}, target about 3)")
+    print(f"  queries per check      {query.STATS['queries'] / 1e6:6.1f} M")
+    print(f"  rate over the check    {rw / 1e6:6.2f} M/s")
+    print(f"  rate inside queries    {rq / 1e6:6.2f} M/s")
+    print(f"  bare eval loop         {bare / 1e6:6.2f} M/s")
+    print(f"  bare / inside ratio    {bare / rq:6.2f}   (target <= 2: "
+          f"{'met' if bare / rq <= 2 else 'MISSED'})")
+    print(f"  bare / whole ratio     {bare / rw:6.2f}   (the check's own work included)")
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -11,9 +11,7 @@ each job took in its worker, summed: two workers share the wall time), with the
 kernel compilation the render jobs measured themselves; cold minus warm per kind is
 what compiling (and loading) kernels cost there.
 
-Budgets (2 cores): cold <= 120 s, warm <= 90 s, judged twice: as measured, and at the
-standard machine's reference speed (:mod:`machine_speed`: a fixed probe timed before
-and after each run, since the shared host's speed swings by 30-50 % within an hour).
+Budgets (2 cores): cold <= 120 s, warm <= 90 s.
 
 Usage: python benchmarks/report_budget.py [--keep DIR]
 """
@@ -24,13 +22,11 @@ import glob
 import json
 import os
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
 import time
 
-import machine_speed
 from brdfkit.libllvm import cpu_name, cpu_vector_width
 
 BUDGETS = {"cold": 120.0, "warm": 90.0}
@@ -62,16 +58,12 @@ def job_times(out):
     return dict(by_kind), compile_s
 
 
-def describe(name, wall, out, probes):
+def describe(name, wall, out):
     kinds, compile_s = job_times(out)
     total = sum(s for _, s in kinds.values())
     budget = BUDGETS[name]
-    at_ref = machine_speed.at_reference(wall, probes)
-    speed = statistics.fmean(p["speed"] for p in probes)
     print(f"{name}: {wall:6.1f} s wall (budget {budget:g} s: "
           f"{'met' if wall <= budget else 'MISSED'}); {total:.1f} s of job time on the workers")
-    print(f"    at the reference speed {at_ref:.1f} s (budget {budget:g} s: "
-          f"{'met' if at_ref <= budget else 'MISSED'}; the machine at {speed:.2f}x it)")
     for kind, (n, s) in sorted(kinds.items(), key=lambda kv: -kv[1][1]):
         print(f"    {kind:<10} {n:4d} jobs {s:7.1f} s")
     print(f"    (render jobs' own kernel compilation: {compile_s:.1f} s)")
@@ -87,20 +79,16 @@ def main(argv=None):
     home = os.path.join(base, "home")
     os.makedirs(home, exist_ok=True)
     print(f"machine: {os.cpu_count()} cores; {cpu_name()}; {cpu_vector_width()}")
-    probes = [machine_speed.probe()]
-    print(machine_speed.describe(probes[-1]))
     seen = {}
     for name in ("cold", "warm"):
         out = os.path.join(base, f"report-{name}")
         shutil.rmtree(out, ignore_errors=True)
         wall, _ = run_report(home, out)
-        probes.append(machine_speed.probe())
-        seen[name] = describe(name, wall, out, probes[-2:])
+        seen[name] = describe(name, wall, out)
     print("cold - warm job time per kind (kernel compilation and loading):")
     for kind in seen["cold"]:
         d = seen["cold"][kind][1] - seen["warm"].get(kind, (0, 0.0))[1]
         print(f"    {kind:<10} {d:+7.1f} s")
-    print(machine_speed.describe(probes[-1]))
     if not args.keep:
         shutil.rmtree(base, ignore_errors=True)
     return 0

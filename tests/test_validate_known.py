@@ -310,3 +310,15 @@ def test_the_stability_sweep_marks_float32_lobes_as_their_own_state(llvm_rgb):
     states = {(p["value"], p["theta_deg"]): p["state"] for p in data["points"]}
     assert {s for (v, _), s in states.items() if v == 3e38} == {"float32"}
     assert "float32" not in {s for (v, _), s in states.items() if v == 100.0}
+
+
+def test_to_numpy_gives_each_channel_its_row_and_broadcasts_a_constant_one():
+    """A nested Dr.Jit array as a (channels, width) numpy array, in the dtype asked
+    for, a channel of width 1 (a literal) repeated along its row."""
+    x = dr.arange(mi.Float, 5) * 0.5
+    c = query.to_numpy(mi.Color3f(0.25, x, 2 * x))
+    assert c.shape == (3, 5) and c.dtype == np.float64
+    assert np.array_equal(c, [[0.25] * 5, 0.5 * np.arange(5), np.arange(5.0)])
+    v = query.to_numpy(mi.Vector3f(x, x, x), np.float32)
+    assert v.dtype == np.float32 and np.array_equal(v[2], 0.5 * np.arange(5))
+    assert np.array_equal(query.to_numpy(x), 0.5 * np.arange(5))

@@ -286,8 +286,9 @@ def sampling_table(bsdfs, angles, samples=1_000_000, res=48, seed=0, chi2_boxes=
     cells = 2 * res * res
     index = domain.Domains(doms).cell_index_jit(drawn["wo"], drawn["region"], res) + \
         drawn["region"] * cells
-    index = np.array(dr.gather(mi.UInt32, index, dr.compress(drawn["valid"])))
-    observed = np.bincount(index, minlength=len(wi) * cells).reshape(len(wi), cells)
+    counts = dr.zeros(mi.UInt32, len(wi) * cells)       # the histogram, in Dr.Jit
+    dr.scatter_reduce(dr.ReduceOp.Add, counts, mi.UInt32(1), index, active=drawn["valid"])
+    observed = np.array(counts).astype(np.int64).reshape(len(wi), cells)
     exp_p, exp_err, cub = expected_probabilities(pdf, doms, lobes, res, samples, chi2_boxes)
     cons = consistency(bsdfs, wi, which, (int(seed) * 7919 + 2) & 0xFFFFFFFF,
                        consistency_samples)
