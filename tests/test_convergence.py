@@ -87,18 +87,23 @@ def test_lobe_sampling_of_phong_at_n_1e4_reaches_the_target_far_sooner_than_cosi
 
 
 def test_timings_are_of_renders_long_enough_to_resolve(conv):
+    """The reported figures are the median of the repeats' seconds per spp, and the
+    larger of their half range and their relative standard deviation pooled over every
+    timed series of the study (how close the repeats come is the machine's business,
+    not asserted: one repeat three times the median failed here on a loaded machine)."""
     assert conv["min_seconds"] == 0.1
-    for s in conv["series"]:
-        if s["timing"] is None:
-            continue
-        assert s["timing"]["repeats"] == 3 and len(s["timing"]["seconds"]) == 3
+    timed = [s for s in conv["series"] if s["timing"] is not None]
+    assert len(timed) >= 2
+    per_spp = [[t / s["timing"]["spp"] for t in s["timing"]["seconds"]] for s in timed]
+    ss = sum((x / statistics.fmean(p) - 1) ** 2 for p in per_spp for x in p)
+    rel = math.sqrt(ss / sum(len(p) - 1 for p in per_spp))      # pooled, computed here
+    for s, p in zip(timed, per_spp):
+        assert s["timing"]["repeats"] == 3 and len(p) == 3
         assert sorted(s["timing"]["seconds"])[1] >= conv["min_seconds"]
-        # the reported figures are the median and half the range of the repeats' seconds
-        # per spp (how close the repeats come is the machine's business, not asserted:
-        # one repeat three times the median failed here on a loaded machine)
-        per_spp = [t / s["timing"]["spp"] for t in s["timing"]["seconds"]]
-        assert s["seconds_per_spp"] == pytest.approx(sorted(per_spp)[1])
-        assert s["seconds_per_spp_spread"] == pytest.approx((max(per_spp) - min(per_spp)) / 2)
+        assert s["seconds_per_spp"] == pytest.approx(sorted(p)[1])
+        assert s["timing"]["pooled_relative_sd"] == pytest.approx(rel)
+        assert s["seconds_per_spp_spread"] == pytest.approx(
+            max((max(p) - min(p)) / 2, rel * sorted(p)[1]))
 
 
 def test_the_bias_floor_of_a_material_against_itself_is_zero_within_its_noise(conv):
@@ -294,3 +299,21 @@ def test_cli_convergence_bad_input_exits_2(args, needle, capsys):
     code = main(["study", "convergence", "--scene", "furnace", *args, "lambert"])
     err = capsys.readouterr().err
     assert code == 2 and needle in err and "Traceback" not in err
+
+
+def test_pooled_spreads_raise_a_chance_agreement_and_leave_failures_alone():
+    """Two repeats that agree by chance get the scatter of all the renders timed with
+    them; a failed timing (an exception) and a single render (no scatter) are kept."""
+    lucky = {"seconds_per_spp": 0.18917, "spread": 2e-5, "spp": 1,
+             "seconds": [0.18915, 0.18919]}
+    loose = {"seconds_per_spp": 0.1, "spread": 0.005, "spp": 2, "seconds": [0.19, 0.21]}
+    exc = RuntimeError("render failed")
+    out = cost.pool_spreads([lucky, exc, loose])
+    rel = math.sqrt(((0.18915 / 0.18917 - 1) ** 2 + (0.18919 / 0.18917 - 1) ** 2
+                     + 2 * 0.05 ** 2) / 2)
+    assert out[1] is exc and lucky["pooled_dof"] == 2
+    assert lucky["spread"] == pytest.approx(rel * 0.18917) and lucky["half_range"] == 2e-5
+    assert loose["spread"] == pytest.approx(max(0.005, rel * 0.1))
+    one = {"seconds_per_spp": 1.0, "spread": 0.0, "spp": 2, "seconds": [2.0]}
+    cost.pool_spreads([one])
+    assert one["spread"] == 0.0 and one["pooled_dof"] == 0

@@ -27,10 +27,12 @@ strategy shows ``slope`` -1 (the least-squares slope of log relMSE against log s
 ``noise_constant`` c is the geometric mean of relMSE x spp (:func:`.cost.noise_constant`;
 ``noise_constant_error`` its relative standard error).  ``seconds_per_spp`` is the
 median of ``repeats`` renders of at least ``min_seconds`` (0.25 s) each,
-``seconds_per_spp_spread`` half their range (Mitsuba's render time, compilation
-excluded): the parts of the converged image where each took that long, else renders
-timed in rounds across all series (:func:`.cost.seconds_per_spp_many`: a change of
-the machine's load falls on all of them alike).  **Time to error** = c / ``target``
+``seconds_per_spp_spread`` the larger of half their range and their standard
+deviation pooled over all the study's timings (:func:`.cost.pool_spreads`; Mitsuba's
+render time, compilation excluded): the parts of the converged image where each took
+that long, else renders timed in rounds across all series
+(:func:`.cost.seconds_per_spp_many`: a change of the machine's load falls on all of
+them alike).  **Time to error** = c / ``target``
 x seconds per spp: the seconds to reach relMSE ``target`` at that noise
 (``time_to_error_spread`` from the timing's spread).  A strategy whose relMSE does
 not fall as 1/spp (slope above -0.5: biased against the converged image, as
@@ -430,13 +432,18 @@ def run(config):
         if m.name in conv and m.name not in failed:
             series += guard(m, _series, c, m, i, conv)
     jobs = [s.pop("_timing_job") for s in series if "_timing_job" in s]
-    timings = cost.seconds_per_spp_many(jobs, min_seconds=c.min_seconds, repeats=c.repeats)
+    timings = cost.seconds_per_spp_many(jobs, min_seconds=c.min_seconds, repeats=c.repeats,
+                                        pool=False)
     for job, t in zip(jobs, timings):
         if isinstance(t, BaseException):
             failed.setdefault(job["material_name"], t)
         else:
             job["series"]["_timing"] = t
     series = [s for s in series if s["material"] not in failed]
+    # every timing of the study (the converged images' parts and the timed renders)
+    # shares one pooled scatter, each once
+    cost.pool_spreads(list({id(t): t for t in (s.get("_timing") for s in series)
+                            if isinstance(t, dict)}.values()))
     for s in series:
         _finish(c, s, s.pop("_timing"))
     groups = _groups(c, measured, series)
@@ -512,8 +519,9 @@ def _finish(c, rec, t):
         "noise_constant_error": c_err if cost.finite_number(c_err) else None,
         "converges": converges, "seconds_per_spp": sps,
         "seconds_per_spp_spread": t["spread"] if t else None,
-        "timing": {"spp": t["spp"], "seconds": t["seconds"], "repeats": t["repeats"]}
-        if t else None,
+        "timing": {"spp": t["spp"], "seconds": t["seconds"], "repeats": t["repeats"],
+                   "pooled_relative_sd": t.get("pooled_relative_sd"),
+                   "pooled_dof": t.get("pooled_dof")} if t else None,
         "target": c.target, "time_to_error": tte,
         "time_to_error_spread": tte * t["spread"] / sps if tte is not None else None,
         "efficiency": 1 / (noise_c * sps) if converges else None,

@@ -5,7 +5,8 @@ spp render takes 6-9 ms), so :func:`seconds_per_spp` times renders that take at
 least ``MIN_SECONDS`` (0.25 s) each: a warm-up render (which compiles the kernels
 and gives a first estimate) picks the spp, then ``repeats`` renders are timed
 (Mitsuba's render time, kernel compilation excluded) and the median seconds per
-spp is reported with its spread (half the range).  :func:`seconds_per_spp_many`
+spp is reported with its spread (half the range, or the scatter pooled over every
+render timed with it where that is larger: :func:`pool_spreads`).  :func:`seconds_per_spp_many`
 times several renders in rounds (the k-th repeat of each, then the next), so that
 a change of load on a shared machine does not fall on one of them alone.  The spp
 of a timed render is a power of two (:func:`timing_spp`): it renders in passes of a
@@ -97,6 +98,42 @@ def timing(results):
             "spp": spp, "seconds": [r.seconds for r in results], "repeats": len(results)}
 
 
+def pool_spreads(timings):
+    """Raise each timing's ``spread`` (dicts of :func:`timing`; anything else is left
+    alone) to at least the relative standard deviation of the repeats, pooled over all
+    of them, times its seconds per spp; in place, and returns ``timings``.
+
+    Half the range of two or three repeats is no error bar alone: two renders can take
+    the same time by chance (0.18919 s and 0.18915 s in one select run on the standard
+    machine, a spread of 1e-4 of the value), and the digits printed, the ties in cost
+    and the speed-ups judged significant all follow the spread.  The renders timed
+    together share the machine and its load, so their scatter is pooled:
+    s^2 = sum over timings i and repeats j of (t_ij / mean_i - 1)^2 / sum (n_i - 1).
+    Each timing records ``half_range`` (its own spread), ``pooled_relative_sd`` and
+    ``pooled_dof``.
+
+    >>> ts = [{"seconds_per_spp": 1.0, "spread": 0.0, "spp": 1, "seconds": [1.0, 1.0]},
+    ...       {"seconds_per_spp": 2.0, "spread": 0.2, "spp": 1, "seconds": [1.8, 2.2]}]
+    >>> [round(t["spread"], 6) for t in pool_spreads(ts)]     # s = 0.1 over 2 dof
+    [0.1, 0.2]
+    """
+    ss, dof = 0.0, 0
+    own = [t for t in timings if isinstance(t, dict)]
+    for t in own:
+        sps = [x / t["spp"] for x in t["seconds"]]
+        mean = statistics.fmean(sps) if sps else 0.0
+        if len(sps) > 1 and mean > 0 and all(math.isfinite(x) for x in sps):
+            ss += sum((x / mean - 1) ** 2 for x in sps)
+            dof += len(sps) - 1
+    rel = math.sqrt(ss / dof) if dof else float("nan")
+    for t in own:
+        t.setdefault("half_range", t["spread"])
+        t.update(pooled_relative_sd=rel if dof else None, pooled_dof=dof)
+        if dof:
+            t["spread"] = max(t["half_range"], rel * t["seconds_per_spp"])
+    return timings
+
+
 def seconds_per_spp(scene, material, res=64, integrator=None, min_seconds=MIN_SECONDS,
                     repeats=3, seed=0, start_spp=8, estimate=None):
     """Median render seconds per spp of ``material`` in ``scene`` at ``res``, from
@@ -105,8 +142,9 @@ def seconds_per_spp(scene, material, res=64, integrator=None, min_seconds=MIN_SE
     render's estimate; a first try that falls short of ``min_seconds`` is repeated
     at more spp.
 
-    Returns ``{"seconds_per_spp", "spread", "spp", "seconds": [...], "repeats"}``;
-    ``spread`` is half the range of the repeats' seconds per spp."""
+    Returns ``{"seconds_per_spp", "spread", "spp", "seconds": [...], "repeats"}`` and
+    the fields of :func:`pool_spreads`; ``spread`` is the larger of half the range of
+    the repeats' seconds per spp and their standard deviation."""
     out = seconds_per_spp_many([{"scene": scene, "material": material, "res": res,
                                  "integrator": integrator, "seed": seed,
                                  "estimate": estimate}], min_seconds, repeats, start_spp)[0]
@@ -115,7 +153,7 @@ def seconds_per_spp(scene, material, res=64, integrator=None, min_seconds=MIN_SE
     return out
 
 
-def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
+def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8, pool=True):
     """:func:`seconds_per_spp` of several renders (``jobs``: dicts of ``scene``,
     ``material``, ``res``, ``integrator``, ``seed`` and optionally ``estimate``, seconds
     per spp from some earlier render), interleaved: round k renders the k-th repeat of
@@ -130,7 +168,8 @@ def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
     again, at least doubled (at most 4 tries).  A job whose median then still falls
     short is measured again, round and all, at more spp (at most 4 rounds).
     Returns one timing dict (:func:`timing`) per job, or the exception its renders
-    raised."""
+    raised; with ``pool``, their spreads pooled (:func:`pool_spreads`; a caller that
+    times more renders elsewhere pools them all itself)."""
     out = [None] * len(jobs)
     per = {}
     for i, j in enumerate(jobs):
@@ -186,7 +225,7 @@ def seconds_per_spp_many(jobs, min_seconds=MIN_SECONDS, repeats=3, start_spp=8):
             break
     for i in todo:
         out[i] = timing(runs[i])
-    return out
+    return pool_spreads(out) if pool else out
 
 
 def _render(job, spp, seed):

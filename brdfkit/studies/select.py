@@ -50,9 +50,11 @@ E[(A - B)^2] = 2 sigma^2 / s, so relMSE at s spp is mean((A - B)^2 / (M^2 + eps)
 :func:`~brdfkit.studies.cost.noise_constant` of that point (slope -1: unbiased
 estimators, as the convergence study tests), with its standard error over pixels.
 Seconds per spp come from ``repeats`` renders of at least ``min_seconds`` (0.25 s)
-each (Mitsuba's render time, kernel compilation excluded; the median, spread half the
-range; interleaved across the code paths of a scene, so that a shared machine's
-changing load falls on all of them), measured once per **code path and scene**: the
+each (Mitsuba's render time, kernel compilation excluded; the median, spread the larger
+of half the range and the standard deviation pooled over the scene's code paths,
+:func:`.cost.pool_spreads`; interleaved across the code paths of a scene, so that a
+shared machine's changing load falls on all of them), measured once per **code path
+and scene**: the
 code path is the plugin and its string and boolean parameters (Phong's ``form`` and
 ``sampling``, a microfacet ``distribution``), not its numbers and colours, which are
 data to the same compiled kernels (brdfkit's plugins and Mitsuba's store them opaque:
