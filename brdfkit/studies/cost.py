@@ -105,7 +105,8 @@ def pool_spreads(timings):
 
     Half the range of two or three repeats is no error bar alone: two renders can take
     the same time by chance (0.18919 s and 0.18915 s in one select run on the standard
-    machine, a spread of 1e-4 of the value), and the digits printed, the ties in cost
+    machine, a spread of 1e-4 of the value, where that run's other pairs differed by up
+    to 23 %), and the digits printed, the ties in cost
     and the speed-ups judged significant all follow the spread.  The renders timed
     together share the machine and its load, so their scatter is pooled:
     s^2 = sum over timings i and repeats j of (t_ij / mean_i - 1)^2 / sum (n_i - 1).
