@@ -6,9 +6,10 @@ least ``MIN_SECONDS`` (0.25 s) each: a warm-up render (which compiles the kernel
 and gives a first estimate) picks the spp, then ``repeats`` renders are timed
 (Mitsuba's render time, kernel compilation excluded) and the median seconds per
 spp is reported with its spread (half the range, or the scatter pooled over every
-render timed with it where that is larger: :func:`pool_spreads`).  :func:`seconds_per_spp_many`
-times several renders in rounds (the k-th repeat of each, then the next), so that
-a change of load on a shared machine does not fall on one of them alone.  The spp
+render timed with it where that is larger: :func:`pool_spreads`).
+:func:`seconds_per_spp_many` times several renders in rounds (the k-th repeat of each,
+then the next), so that a change of load on a shared machine does not fall on one of
+them alone.  The spp
 of a timed render is a power of two (:func:`timing_spp`): it renders in passes of a
 power of two, for which Mitsuba compiles one render kernel whatever the power (its
 ``SamplingIntegrator::render`` shifts the sample index by an opaque log2 of the pass's
@@ -106,8 +107,8 @@ def pool_spreads(timings):
     Half the range of two or three repeats is no error bar alone: two renders can take
     the same time by chance (0.18919 s and 0.18915 s in one select run on the standard
     machine, a spread of 1e-4 of the value, where that run's other pairs differed by up
-    to 23 %), and the digits printed, the ties in cost
-    and the speed-ups judged significant all follow the spread.  The renders timed
+    to 23 %), and the digits printed, the ties in cost and the speed-ups judged
+    significant all follow the spread.  The renders timed
     together share the machine and its load, so their scatter is pooled:
     s^2 = sum over timings i and repeats j of (t_ij / mean_i - 1)^2 / sum (n_i - 1).
     Each timing records ``half_range`` (its own spread), ``pooled_relative_sd`` and
@@ -126,11 +127,11 @@ def pool_spreads(timings):
         if len(sps) > 1 and mean > 0 and all(math.isfinite(x) for x in sps):
             ss += sum((x / mean - 1) ** 2 for x in sps)
             dof += len(sps) - 1
-    rel = math.sqrt(ss / dof) if dof else float("nan")
+    rel = math.sqrt(ss / dof) if dof else None
     for t in own:
         t.setdefault("half_range", t["spread"])
-        t.update(pooled_relative_sd=rel if dof else None, pooled_dof=dof)
-        if dof:
+        t.update(pooled_relative_sd=rel, pooled_dof=dof)
+        if rel is not None:
             t["spread"] = max(t["half_range"], rel * t["seconds_per_spp"])
     return timings
 
