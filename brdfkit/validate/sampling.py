@@ -46,6 +46,7 @@ from scipy.special import chdtrc
 from . import cubature, domain, peaks, query, sphere
 from .energy import check_angles, has_transmission
 from .record import DEFAULT_TOLERANCES, CheckResult, finding, sidak, two_sided_z, worst
+from ..lane_index import LIMIT, divide
 from ..threads import flushing_denormals
 
 DEFAULT_ANGLES = (0.0, 45.0, 80.0)
@@ -81,7 +82,9 @@ def _lanes(bsdfs, wi, which, count):
     """``count`` lanes per region: (lane index, region, incident direction, BSDF
     to query) as Dr.Jit values."""
     idx = dr.arange(mi.UInt32, len(wi) * count)
-    region = idx // count
+    # the count is no literal of the kernels (lane_index): the stages' and the
+    # screen's counts share them
+    region = divide(idx, count) if len(wi) * count < LIMIT else idx // count
     b, w = query.per_region(bsdfs, wi, which)(region)
     return idx, region, w, b
 
@@ -118,7 +121,7 @@ def _draw(bsdfs, wi, which, samples, seed, reflection_only):
     black = query.channel_max(dr.abs(value)) < FLOAT32_MIN
     live = query.channel_max(dr.abs(weight)) > 0
     valid = drawn & dr.isfinite(density) & (density > 0) & (live | black)
-    sel = dr.compress((idx - region * samples) < PROBES)
+    sel = dr.compress((idx - region * dr.opaque(mi.UInt32, samples)) < PROBES)
     n_p = min(PROBES, samples)
     probe_wo = query.to_numpy(dr.gather(mi.Vector3f, bs.wo, sel)).T
     probe_pdf = np.array(dr.gather(mi.Float, dr.select(valid, bs.pdf, 0.0), sel), np.float64)
