@@ -57,6 +57,10 @@ def _lobe_table(lobes):
     return centre, width, most
 
 
+#: A lobe's centre and its images a period of phi away (phi is periodic).
+_WRAPS = np.array([-2 * np.pi, 0.0, 2 * np.pi])
+
+
 def lobe_refinement(lobes):
     """The ``force`` callable of :func:`cubature.integrate` for these lobes."""
     centre, width, most = _lobe_table(lobes)
@@ -66,13 +70,15 @@ def lobe_refinement(lobes):
         along_phi, along_theta = _box_size(boxes)
         size = np.maximum(along_phi, along_theta)
         split = np.zeros(len(boxes), bool)
+        n = len(boxes)
         for k in range(most):
             c, w = centre[owner, k], width[owner, k]
-            dist = np.full(len(boxes), np.inf)
-            for wrap in (-2 * np.pi, 0.0, 2 * np.pi):      # phi is periodic
-                p = np.stack([np.clip(phi_c[owner, k] + wrap, boxes[:, 0], boxes[:, 1]),
-                              np.clip(c[:, 2], boxes[:, 2], boxes[:, 3])], -1)
-                dist = np.minimum(dist, _angle(peaks.chart(p), c))
+            # the box's nearest point to the lobe's centre and to its two images a
+            # period away in phi, in one call each
+            phi = (phi_c[owner, k][None] + _WRAPS[:, None]).ravel()
+            p = np.stack([np.clip(phi, np.tile(boxes[:, 0], 3), np.tile(boxes[:, 1], 3)),
+                          np.tile(np.clip(c[:, 2], boxes[:, 2], boxes[:, 3]), 3)], -1)
+            dist = _angle(peaks.chart(p), np.tile(c, (3, 1))).reshape(3, n).min(axis=0)
             split |= np.isfinite(w) & (dist < NEAR * w) & (size > FINE * w)
         return split, np.where(along_phi > along_theta, 0, 1)
     return force
