@@ -11,7 +11,8 @@ division: LLVM divides lane by lane, about 2 ns per lane here.
 
 :func:`divide` divides by multiplying with an opaque reciprocal instead (Granlund and
 Montgomery's division by invariant integers, 1994, as in libdivide): one kernel for
-every count, a multiply and two shifts per lane, and the same quotient as ``//``.
+every count, a doubling, a high multiply and a shift per lane, and the same quotient
+as ``//``.
 
 Importing this module does not import Dr.Jit (the renderer's modules load before a
 variant is chosen).

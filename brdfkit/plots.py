@@ -370,8 +370,8 @@ _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 def _power_of_ten(value, _pos=None):
     """A log axis's decade as plain text with Unicode superscripts ("10⁻³"; "" off a
-    decade), in place of matplotlib's mathtext labels, which its parser takes about
-    30 ms each to lay out.
+    decade), in place of matplotlib's mathtext labels, which its parser lays out at
+    several milliseconds each.
 
     >>> [_power_of_ten(v) for v in (1e-12, 0.01, 1.0, 10.0, 2e-3)]
     ['10⁻¹²', '10⁻²', '1', '10', '']
@@ -390,8 +390,8 @@ def p_values(angles, pvals, level, title):
     axis) a red triangle at the bottom.
 
     The log axis is labelled at its decades in plain text, without minor ticks: the
-    mathtext labels and the 30-odd minor ticks of matplotlib's default took about
-    60 % of the figure's time (16 figures in 2.1 s against 4.6 s, measured), and the
+    mathtext labels and the 30-odd minor ticks of matplotlib's default took more than
+    half of the figure's time (16 figures in 2.1 s against 4.6 s, measured), and the
     bars are read against the level's line, not between decades."""
     fig, ax = plt.subplots(figsize=(3.2, 2.4))
     fig.nonfinite = 0
