@@ -18,7 +18,7 @@ Importing this module does not import Dr.Jit (the renderer's modules load before
 variant is chosen).
 """
 
-#: Indices :func:`divide` divides exactly: below 2^31.
+#: Indices :func:`divide` divides by its reciprocal: below 2^31.
 LIMIT = 1 << 31
 
 
@@ -44,10 +44,12 @@ def reciprocal(count):
     return -(-(1 << (31 + shift)) // count), shift
 
 
-def divide(x, count):
-    """``x // count`` for an unsigned 32-bit Dr.Jit array ``x`` whose lanes are below
-    2^31 (the caller's promise: a lane index of a launch of fewer lanes) and a Python
-    int ``count``, with ``count`` opaque: every count runs the same kernel.
+def divide(x, count, bound=LIMIT):
+    """``x // count`` for an unsigned 32-bit Dr.Jit array ``x`` and a Python int
+    ``count``, with ``count`` opaque: every count runs the same kernel.  ``bound``
+    (exclusive) bounds ``x``'s lanes (the caller's promise: a lane index of a launch
+    of ``bound`` lanes); with a bound above 2^31 this is Dr.Jit's own ``//`` by the
+    opaque count (lane by lane, and exact too).
 
     >>> import drjit as dr, mitsuba as mi
     >>> mi.set_variant("llvm_ad_rgb")
@@ -56,6 +58,8 @@ def divide(x, count):
     [0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 2, 2]
     """
     import drjit as dr
-    multiplier, shift = reciprocal(count)
     t = type(x)
+    if bound > LIMIT:
+        return x // dr.opaque(t, count)
+    multiplier, shift = reciprocal(count)
     return dr.mul_hi(x + x, dr.opaque(t, multiplier)) >> dr.opaque(t, shift)

@@ -35,7 +35,7 @@ import re
 
 import numpy as np
 
-from .lane_index import LIMIT, divide
+from .lane_index import divide
 
 #: The film size at which scenes are loaded for :func:`render_pass` (any fixed value).
 NOMINAL_RES = 128
@@ -113,9 +113,8 @@ def _render_pass(scene, integrator, width, height, spp, seed):
     n = width * height * spp
     sampler.seed(seed, n)
     # the lane's pixel and the pixel's row, divided without literals (lane_index)
-    pixel = divide(dr.arange(mi.UInt32, n), spp) if n < LIMIT else \
-        dr.arange(mi.UInt32, n) // dr.opaque(mi.UInt32, spp)
-    row = divide(pixel, width)
+    pixel = divide(dr.arange(mi.UInt32, n), spp, n)
+    row = divide(pixel, width, width * height)
     col = pixel - row * dr.opaque(mi.UInt32, width)
     pos = mi.Vector2f(mi.Float(col), mi.Float(row)) + sampler.next_2d()
     pos *= mi.Vector2f(dr.opaque(mi.Float, 1.0 / width), dr.opaque(mi.Float, 1.0 / height))

@@ -34,17 +34,22 @@ def local_dirs(theta_deg, phi_deg=0.0):
     return np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1)
 
 
+def jit_kernels(history):
+    """(operation count, hash) of each JIT kernel of a Dr.Jit kernel history."""
+    import drjit as dr
+    return [(h.get("operation_count") or 0, str(h.get("hash")))
+            for h in history if h.get("type") == dr.KernelType.JIT]
+
+
 @pytest.fixture
 def launched_kernels(monkeypatch):
     """A list that fills with the (operation count, hash) of every JIT kernel that
     brdfkit.render.render's passes launch (as render reads its kernel history)."""
-    import drjit as dr
     from brdfkit import render
     launched = []
 
     def record(history):
-        launched.extend((h.get("operation_count") or 0, str(h.get("hash")))
-                        for h in history if h.get("type") == dr.KernelType.JIT)
+        launched.extend(jit_kernels(history))
         return 0.0
     monkeypatch.setattr(render, "_compile_ms", record)
     return launched

@@ -9,6 +9,8 @@ import pytest
 from brdfkit import lane_index
 from brdfkit.validate import query, sampling
 
+from conftest import jit_kernels
+
 COUNTS = [1, 2, 3, 5, 7, 63, 64, 65, 1000, 8192, 100_000, 999_983, 2 ** 20 + 1,
           2 ** 30 + 3, 2 ** 31 - 1, 2 ** 31]
 
@@ -19,8 +21,7 @@ def _jit_kernels(run):
     try:
         dr.kernel_history()                       # clear
         run()
-        return [(h.get("operation_count") or 0, str(h["hash"])) for h in dr.kernel_history()
-                if h["type"] == dr.KernelType.JIT]
+        return jit_kernels(dr.kernel_history())
     finally:
         dr.set_flag(dr.JitFlag.KernelHistory, False)
 
@@ -34,6 +35,12 @@ def test_the_quotient_is_floor_division_for_every_index_below_2_31(llvm_rgb, cou
                         gen.integers(0, 2 ** 31, 20_000)]).astype(np.uint32)
     got = np.array(lane_index.divide(query.to_jit(mi.UInt32, x), count), np.int64)
     assert np.array_equal(got, x.astype(np.int64) // count)
+
+
+def test_from_2_31_lanes_on_it_is_dr_jit_s_own_division():
+    x = mi.UInt32([0, 6, 2 ** 31 + 5, 2 ** 32 - 1])
+    want = [0, 2, (2 ** 31 + 5) // 3, (2 ** 32 - 1) // 3]
+    assert np.array_equal(np.array(lane_index.divide(x, 3, bound=2 ** 32)), want)
 
 
 def test_counts_outside_its_range_are_refused():

@@ -46,7 +46,7 @@ from scipy.special import chdtrc
 from . import cubature, domain, peaks, query, sphere
 from .energy import check_angles, has_transmission
 from .record import DEFAULT_TOLERANCES, CheckResult, finding, sidak, two_sided_z, worst
-from ..lane_index import LIMIT, divide
+from ..lane_index import divide
 from ..threads import flushing_denormals
 
 DEFAULT_ANGLES = (0.0, 45.0, 80.0)
@@ -84,7 +84,7 @@ def _lanes(bsdfs, wi, which, count):
     idx = dr.arange(mi.UInt32, len(wi) * count)
     # the count is no literal of the kernels (lane_index): the stages' and the
     # screen's counts share them
-    region = divide(idx, count) if len(wi) * count < LIMIT else idx // count
+    region = divide(idx, count, len(wi) * count)
     b, w = query.per_region(bsdfs, wi, which)(region)
     return idx, region, w, b
 
