@@ -125,8 +125,11 @@ def measure(name, args):
     print(f"  whole check            {wall:6.2f} s   ({target})")
     chi2 = mitsuba_chi2_seconds(mat.spec, args.runs)
     if chi2:
+        # "about 3x mitsuba.chi2" is the reflection-only budget of 0.5 s restated; a
+        # transmissive material (both sides of the sphere) has its 1 s budget alone
+        aim = "no ratio target: its budget is 1 s" if transmissive else "target about 3"
         print(f"  mitsuba.chi2, 3 angles {chi2:6.2f} s   (one law; whole check / chi2 = "
-              f"{wall / chi2:.1f}, target about 3)")
+              f"{wall / chi2:.1f}, {aim})")
     print(f"  queries per check      {query.STATS['queries'] / 1e6:6.1f} M")
     print(f"  rate over the check    {rw / 1e6:6.2f} M/s")
     print(f"  rate inside queries    {rq / 1e6:6.2f} M/s")
