@@ -40,12 +40,28 @@ import platform
 import threading
 
 
+#: When set (an integer >= 1), the cores brdfkit's processes may use.  A harness that runs
+#: several of them at once (pytest-xdist's workers, a batch queue's jobs) gives each its
+#: share; the processes they start (a report, its workers, a command) inherit it.  Unset:
+#: every CPU the process may run on.
+CORES_VAR = "BRDFKIT_CORES"
+
+
 def cores():
-    """The CPU cores this process may run on."""
+    """The CPU cores this process may use: those it may run on, at most
+    ``$BRDFKIT_CORES`` (:data:`CORES_VAR`) where that is set."""
     try:
-        return len(os.sched_getaffinity(0)) or 1
+        n = len(os.sched_getaffinity(0)) or 1
     except (AttributeError, OSError):
-        return os.cpu_count() or 1
+        n = os.cpu_count() or 1
+    share = os.environ.get(CORES_VAR, "").strip()
+    if not share:
+        return n
+    value = int(share) if share.isdigit() else 0
+    if value < 1:
+        from .errors import ParameterError
+        raise ParameterError(CORES_VAR, share, "an integer >= 1 (or unset: every core)")
+    return min(n, value)
 
 
 def per_worker(workers):
@@ -63,6 +79,20 @@ def limit(threads):
     """Give this process's Dr.Jit ``threads`` threads (the caller's included)."""
     import drjit as dr
     dr.set_thread_count(max(1, int(threads)))
+
+
+def cap():
+    """At most :func:`cores` Dr.Jit threads in this process (nanothread starts one per
+    hardware thread; a process given fewer, by :func:`limit` or ``$BRDFKIT_CORES``,
+    keeps its count).  A thread beyond the process's share spins against the other
+    processes' work: a `brdfkit check` of two materials used 2.6-2.8 s of CPU with
+    two threads against 2.0-2.2 s with one, and a report of the fault tests (one
+    worker) 7.0-7.2 s against 6.2 s (measured on 2 cores)."""
+    import drjit as dr
+    n = cores()
+    with _LOCK:
+        if not _HELD[0] and dr.thread_count() > n:   # never inside an exr_safe block
+            dr.set_thread_count(n)
 
 
 _LOCK = threading.Lock()

@@ -10,7 +10,7 @@ sample is one Python call (about 40x slower), which is for debugging only.
 
 import os
 
-from . import libllvm
+from . import libllvm, threads
 from .errors import EnvironmentProblem, ParameterError
 
 DEFAULT_VARIANT = "llvm_ad_rgb"
@@ -72,6 +72,8 @@ def set_variant(name=DEFAULT_VARIANT):
         if not name.startswith("scalar_"):
             # Force the backend to start now, so that failures surface here.
             _ = dr.sum(dr.arange(mi.Float, 4))[0]
+        if name.startswith("llvm_"):
+            threads.cap()           # no more Dr.Jit threads than this process's cores
     except (ImportError, RuntimeError) as exc:
         if name.startswith("cuda_"):
             raise EnvironmentProblem(

@@ -9,9 +9,13 @@ import brdfkit
 from brdfkit import threads
 
 # pytest-xdist's workers share the cores as the report's do: each its share of Dr.Jit's
-# threads (brdfkit.threads: nanothread's spinning threads would slow the others)
+# threads (brdfkit.threads: nanothread's spinning threads would slow the others), and
+# so does every process a test starts (a report, its workers, a command): they inherit
+# the share through $BRDFKIT_CORES
 if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):
-    threads.limit(threads.per_worker(int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
+    _share = threads.per_worker(int(os.environ["PYTEST_XDIST_WORKER_COUNT"]))
+    os.environ[threads.CORES_VAR] = str(_share)
+    threads.limit(_share)
 
 
 @pytest.fixture(autouse=True)

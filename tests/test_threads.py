@@ -10,6 +10,7 @@ import time
 import pytest
 
 from brdfkit import threads
+from brdfkit.errors import ParameterError
 
 
 def test_each_worker_gets_its_share_of_the_cores_and_at_least_one_thread():
@@ -18,6 +19,73 @@ def test_each_worker_gets_its_share_of_the_cores_and_at_least_one_thread():
     assert threads.per_worker(2) == max(1, n // 2)
     assert threads.per_worker(n + 1) == 1
     assert threads.per_worker(0) == n          # "no count" is one worker
+
+
+def test_brdfkit_cores_bounds_every_share_and_a_bad_value_names_the_variable(monkeypatch):
+    monkeypatch.delenv(threads.CORES_VAR, raising=False)
+    n = threads.cores()
+    monkeypatch.setenv(threads.CORES_VAR, "1")
+    assert threads.cores() == 1 and threads.per_worker(1) == 1 and threads.per_worker(2) == 1
+    monkeypatch.setenv(threads.CORES_VAR, str(n + 5))     # never more than it may run on
+    assert threads.cores() == n
+    for bad in ("0", "-1", "two", "1.5"):
+        monkeypatch.setenv(threads.CORES_VAR, bad)
+        with pytest.raises(ParameterError, match=f"{threads.CORES_VAR}=.*an integer >= 1"):
+            threads.cores()
+
+
+#: Run in a child with $BRDFKIT_CORES=1: the threads after set_variant, after an
+#: exr_safe block, and a report worker's (its pool of one worker: the share's one).
+_CAPPED = textwrap.dedent("""
+    import sys
+    import drjit as dr
+    import brdfkit
+    from brdfkit import threads
+    from brdfkit.report.executors import LocalExecutor
+    out = [dr.thread_count()]                     # nanothread's default
+    brdfkit.set_variant("llvm_ad_rgb")
+    out.append(dr.thread_count())
+    with threads.exr_safe():
+        brdfkit.set_variant("llvm_ad_rgb")        # no cap inside: EXR I/O needs two
+        out.append(dr.thread_count())
+    out.append(dr.thread_count())
+    sys.path.insert(0, sys.argv[1])                 # before the worker starts: it
+    from test_threads import _count                 # imports _count (Dr.Jit's own
+    ex = LocalExecutor("llvm_ad_rgb", workers=1)    # function cannot be pickled)
+    try:
+        fut = ex.submit(_count)
+        ex.wait_first({fut})
+        out.append(ex.result(fut))
+    finally:
+        ex.close()
+    print(" ".join(map(str, out)))
+""")
+
+
+@pytest.mark.slow
+def test_a_process_started_with_brdfkit_cores_1_and_its_workers_run_one_thread():
+    """The test suite's xdist workers hand their share to every process a test starts
+    (tests/conftest.py): one thread each on two cores, where nanothread would start two
+    and the spare one would spin against the other worker's tests."""
+    import os
+    env = {**os.environ, threads.CORES_VAR: "1"}
+    out = subprocess.run([sys.executable, "-c", _CAPPED, os.path.dirname(__file__)],
+                         capture_output=True, text=True, timeout=300, env=env)
+    assert out.returncode == 0, out.stderr
+    default, after, inside, left, worker = map(int, out.stdout.split())
+    assert (after, inside, left, worker) == (1, 2, 1, 1)
+    assert default >= 1
+
+
+@pytest.mark.slow
+def test_a_bad_brdfkit_cores_is_one_line_and_exit_2():
+    import os
+    exe = os.path.join(os.path.dirname(sys.executable), "brdfkit")
+    out = subprocess.run([exe, "check", "lambert"], capture_output=True, text=True,
+                         timeout=120, env={**os.environ, threads.CORES_VAR: "0"})
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and threads.CORES_VAR in lines[0] and "integer >= 1" in lines[0]
 
 
 def test_exr_safe_gives_one_worker_thread_and_restores_the_count_after_nesting():
