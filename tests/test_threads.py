@@ -34,17 +34,16 @@ def test_brdfkit_cores_bounds_every_share_and_a_bad_value_names_the_variable(mon
             threads.cores()
 
 
-#: Run in a child with $BRDFKIT_CORES=1: the threads after set_variant, after an
-#: exr_safe block, and a report worker's (its pool of one worker: the share's one).
+#: Run in a child with $BRDFKIT_CORES=1: the threads after set_variant, inside and after
+#: an exr_safe block, and a report worker's (its pool of one worker: the share's one).
 _CAPPED = textwrap.dedent("""
     import sys
     import drjit as dr
     import brdfkit
     from brdfkit import threads
     from brdfkit.report.executors import LocalExecutor
-    out = [dr.thread_count()]                     # nanothread's default
-    brdfkit.set_variant("llvm_ad_rgb")
-    out.append(dr.thread_count())
+    brdfkit.set_variant("llvm_ad_rgb")            # nanothread starts one per core
+    out = [dr.thread_count()]
     with threads.exr_safe():
         brdfkit.set_variant("llvm_ad_rgb")        # no cap inside: EXR I/O needs two
         out.append(dr.thread_count())
@@ -72,9 +71,8 @@ def test_a_process_started_with_brdfkit_cores_1_and_its_workers_run_one_thread()
     out = subprocess.run([sys.executable, "-c", _CAPPED, os.path.dirname(__file__)],
                          capture_output=True, text=True, timeout=300, env=env)
     assert out.returncode == 0, out.stderr
-    default, after, inside, left, worker = map(int, out.stdout.split())
+    after, inside, left, worker = map(int, out.stdout.split())
     assert (after, inside, left, worker) == (1, 2, 1, 1)
-    assert default >= 1
 
 
 @pytest.mark.slow
