@@ -81,20 +81,6 @@ def limit(threads):
     dr.set_thread_count(max(1, int(threads)))
 
 
-def cap():
-    """At most :func:`cores` Dr.Jit threads in this process (nanothread starts one per
-    hardware thread; a process given fewer, by :func:`limit` or ``$BRDFKIT_CORES``,
-    keeps its count).  A thread beyond the process's share spins against the other
-    processes' work: a `brdfkit check` of two materials used 2.6-2.8 s of CPU with
-    two threads against 2.0-2.2 s with one, and a report of the fault tests (one
-    worker) 7.0-7.2 s against 6.2 s (measured on 2 cores)."""
-    import drjit as dr
-    n = cores()
-    with _LOCK:
-        if not _HELD[0] and dr.thread_count() > n:   # never inside an exr_safe block
-            dr.set_thread_count(n)
-
-
 _LOCK = threading.Lock()
 _HELD = [0, None]          # how many exr_safe() blocks are open, the count before the first
 
@@ -127,6 +113,20 @@ def exr_safe():
             _HELD[0] -= 1
             if _HELD[0] == 0 and _HELD[1] < 2:
                 dr.set_thread_count(_HELD[1])
+
+
+def cap():
+    """At most :func:`cores` Dr.Jit threads in this process (nanothread starts one per
+    hardware thread; a process given fewer, by :func:`limit` or ``$BRDFKIT_CORES``,
+    keeps its count).  A thread beyond the process's share spins against the other
+    processes' work: a `brdfkit check` of two materials used 2.6-2.8 s of CPU with
+    two threads against 2.0-2.2 s with one, and a report of the fault tests (one
+    worker) 7.0-7.2 s against 6.2 s (measured on 2 cores)."""
+    import drjit as dr
+    n = cores()
+    with _LOCK:
+        if not _HELD[0] and dr.thread_count() > n:   # never inside an exr_safe block
+            dr.set_thread_count(n)
 
 
 #: SSE's MXCSR bits flush-to-zero (15) and denormals-are-zero (6).

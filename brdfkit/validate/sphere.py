@@ -69,14 +69,15 @@ def lobe_refinement(lobes):
     def force(boxes, owner):
         along_phi, along_theta = _box_size(boxes)
         size = np.maximum(along_phi, along_theta)
-        split = np.zeros(len(boxes), bool)
         n = len(boxes)
+        split = np.zeros(n, bool)
+        phi_lo, phi_hi = np.tile(boxes[:, 0], 3), np.tile(boxes[:, 1], 3)
         for k in range(most):
             c, w = centre[owner, k], width[owner, k]
             # the box's nearest point to the lobe's centre and to its two images a
             # period away in phi, in one call each
             phi = (phi_c[owner, k][None] + _WRAPS[:, None]).ravel()
-            p = np.stack([np.clip(phi, np.tile(boxes[:, 0], 3), np.tile(boxes[:, 1], 3)),
+            p = np.stack([np.clip(phi, phi_lo, phi_hi),
                           np.tile(np.clip(c[:, 2], boxes[:, 2], boxes[:, 3]), 3)], -1)
             dist = _angle(peaks.chart(p), np.tile(c, (3, 1))).reshape(3, n).min(axis=0)
             split |= np.isfinite(w) & (dist < NEAR * w) & (size > FINE * w)
